@@ -1,0 +1,4 @@
+from app.serve import main
+
+if __name__ == "__main__":
+    raise SystemExit(main())

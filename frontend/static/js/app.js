@@ -1,0 +1,36 @@
+// Shared helpers: JSON requests with readable errors, and the page notice.
+"use strict";
+
+function showNotice(text, kind) {
+  const el = document.getElementById("notice");
+  if (!el) return;
+  el.textContent = text;
+  el.className = "notice" + (kind === "info" ? " info" : "");
+  el.hidden = !text;
+}
+
+function describeError(body, status) {
+  // FastAPI errors: {"detail": "text"} or {"detail": [{"loc": [...], "msg": "..."}]}
+  if (body && Array.isArray(body.detail)) {
+    return body.detail.map((d) => `${(d.loc || []).slice(1).join(".")}: ${d.msg}`).join("; ");
+  }
+  if (body && body.detail) return String(body.detail);
+  return `HTTP ${status}`;
+}
+
+async function api(method, url, payload) {
+  const opts = { method, headers: { Accept: "application/json" }, credentials: "same-origin" };
+  if (payload !== undefined) {
+    opts.headers["Content-Type"] = "application/json";
+    opts.body = JSON.stringify(payload);
+  }
+  const resp = await fetch(url, opts);
+  let body = null;
+  try { body = await resp.json(); } catch (e) { body = null; }
+  if (!resp.ok) throw new Error(describeError(body, resp.status));
+  return body;
+}
+
+function escapeHtml(s) {
+  return String(s).replace(/[&<>"']/g, (c) => ({ "&": "&amp;", "<": "&lt;", ">": "&gt;", '"': "&quot;", "'": "&#39;" })[c]);
+}

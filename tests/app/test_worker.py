@@ -1,0 +1,78 @@
+"""Worker processes against a real DB file: concurrency, SIGKILL recovery, SIGTERM, cancel."""
+
+from __future__ import annotations
+
+import signal
+from collections import Counter
+
+from tests.conftest import wait_until
+
+
+def test_two_workers_drain_100_jobs_none_twice(queue, workers):
+    ids = [queue.enqueue("noop", {"seconds": 0.0, "steps": 1}).id for _ in range(100)]
+    a = workers.start("--exit-when-idle", "--worker-id", "A")
+    b = workers.start("--exit-when-idle", "--worker-id", "B")
+    assert a.wait(timeout=120) == 0 and b.wait(timeout=120) == 0
+    jobs = [queue.get(i) for i in ids]
+    assert all(j.state == "succeeded" for j in jobs), Counter(j.state for j in jobs)
+    assert all(j.attempts == 1 for j in jobs)  # a second claim would have counted an attempt
+    by_worker = Counter(j.last_worker for j in jobs)
+    assert set(by_worker) <= {"A", "B"} and sum(by_worker.values()) == 100
+
+
+def test_sigkilled_worker_job_is_retried_after_lease_and_completes_once(queue, workers):
+    job = queue.enqueue("noop", {"seconds": 3.0, "steps": 30})
+    victim = workers.start("--worker-id", "victim")
+    wait_until(lambda: queue.get(job.id).progress > 0.1, timeout=60, what="job to start")
+    victim.send_signal(signal.SIGKILL)
+    victim.wait(timeout=10)
+    assert queue.get(job.id).state == "running"  # nobody told the DB: the lease must expire
+    workers.start("--worker-id", "rescuer")
+    final = wait_until(
+        lambda: (j := queue.get(job.id)).state in ("succeeded", "failed") and j,
+        timeout=60,
+        what="retry to finish",
+    )
+    assert final.state == "succeeded"
+    assert final.attempts == 2 and final.last_worker == "rescuer"
+
+
+def test_sigterm_releases_the_running_job(queue, workers):
+    job = queue.enqueue("noop", {"seconds": 30.0, "steps": 300})
+    proc = workers.start("--worker-id", "graceful")
+    wait_until(lambda: queue.get(job.id).state == "running", timeout=60, what="job to start")
+    proc.send_signal(signal.SIGTERM)
+    assert proc.wait(timeout=20) == 0
+    released = queue.get(job.id)
+    assert released.state == "queued" and released.attempts == 0
+    assert "released" in released.message
+
+
+def test_cancel_stops_a_running_job(queue, workers):
+    job = queue.enqueue("noop", {"seconds": 60.0, "steps": 600})
+    workers.start()
+    wait_until(lambda: queue.get(job.id).state == "running", timeout=60, what="job to start")
+    queue.cancel(job.id)
+    final = wait_until(
+        lambda: (j := queue.get(job.id)).state != "running" and j, timeout=20, what="cancel"
+    )
+    assert final.state == "cancelled" and final.progress < 0.5
+
+
+def test_failing_handler_marks_job_failed_with_traceback(queue, workers):
+    job = queue.enqueue("noop", {"seconds": 0.0, "steps": 1, "fail": True})
+    workers.start("--exit-when-idle").wait(timeout=60)
+    final = queue.get(job.id)
+    assert final.state == "failed" and "noop asked to fail" in final.error
+
+
+def test_selftest_reports_versions_of_the_heavy_stack(queue, workers):
+    job = queue.enqueue("selftest", {})
+    workers.start("--exit-when-idle").wait(timeout=180)
+    final = queue.get(job.id)
+    assert final.state == "succeeded", final.error
+    versions = final.result["versions"]
+    for name in ("torch", "pinocchio", "pybullet_api", "viser", "numpy"):
+        assert versions[name], name
+    assert final.result["checks"]["torch_matmul"] == [[2.0, 3.0], [6.0, 11.0]]
+    assert final.result["checks"]["iiwa_joints"] == 7

@@ -1,0 +1,33 @@
+"""Job kind -> handler. Handlers are imported lazily so a worker only loads what it runs."""
+
+from __future__ import annotations
+
+import importlib
+from collections.abc import Callable
+from typing import Any
+
+from app.job_params import JOB_PARAMS
+from worker.context import JobContext
+
+Handler = Callable[[JobContext, Any], dict]
+
+# kind -> "module:function"
+HANDLERS: dict[str, str] = {
+    "noop": "worker.jobs.noop:run_noop",
+    "selftest": "worker.jobs.selftest:run_selftest",
+}
+
+
+def resolve(kind: str) -> Handler:
+    try:
+        target = HANDLERS[kind]
+    except KeyError:
+        raise LookupError(f"no handler for job kind {kind!r}") from None
+    module, func = target.split(":")
+    return getattr(importlib.import_module(module), func)
+
+
+def run_job(ctx: JobContext, kind: str, params: dict[str, Any]) -> dict:
+    """Re-validate params with the kind's schema and call its handler."""
+    schema = JOB_PARAMS[kind]
+    return resolve(kind)(ctx, schema.model_validate(params))
