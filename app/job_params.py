@@ -3,13 +3,21 @@ worker stack; the worker re-validates with the same models before running a job.
 
 from __future__ import annotations
 
+from typing import Annotated, ClassVar, Literal
+
 from pydantic import BaseModel, ConfigDict, Field
 
 
 class JobParams(BaseModel):
-    """Base: unknown fields are errors, so a typo in a form is reported, not ignored."""
+    """Base: unknown fields are errors, so a typo in a form is reported, not ignored.
+
+    `references` maps a field to the table its id must exist in; the API checks them so that
+    an unknown id is a 422 naming the field rather than a job that fails later.
+    """
 
     model_config = ConfigDict(extra="forbid")
+    references: ClassVar[dict[str, str]] = {}
+    creates_dataset: ClassVar[bool] = False
 
 
 class NoopParams(JobParams):
@@ -24,7 +32,43 @@ class SelftestParams(JobParams):
     """Import the heavy stack (torch, pinocchio, pybullet, viser) and exercise each once."""
 
 
+DatasetName = Annotated[
+    str, Field(min_length=1, max_length=200, pattern=r"^[A-Za-z0-9][A-Za-z0-9_.\- ]*$")
+]
+
+
+class GenerateDemosParams(JobParams):
+    """Scripted demonstrations from the task distribution into a new `scripted` dataset."""
+
+    creates_dataset: ClassVar[bool] = True
+
+    name: DatasetName
+    n_episodes: int = Field(default=20, ge=1, le=10_000)
+    seed: int = Field(default=0, ge=0, le=2**31 - 1)
+    distribution: Literal["train", "eval"] = "train"
+    image_size: int = Field(default=96, ge=16, le=512)
+    obs_mode: Literal["state", "image"] = "state"
+    processes: int = Field(default=1, ge=1, le=16)
+
+
+class PerturbDatasetParams(JobParams):
+    """Ornstein-Uhlenbeck perturbation of a dataset's transport phase (DESIGN.md)."""
+
+    references: ClassVar[dict[str, str]] = {"source_dataset_id": "datasets"}
+    creates_dataset: ClassVar[bool] = True
+
+    source_dataset_id: int = Field(ge=1)
+    name: DatasetName
+    eta: float = Field(ge=0.0, le=0.1, description="OU diffusion coefficient")
+    alpha: float = Field(default=0.01, ge=0.0, le=10.0, description="OU mean reversion")
+    seed: int = Field(default=0, ge=0, le=2**31 - 1)
+    max_retries: int = Field(default=5, ge=0, le=50)
+    arm: Literal["right", "left", "both"] = "right"
+
+
 JOB_PARAMS: dict[str, type[JobParams]] = {
     "noop": NoopParams,
     "selftest": SelftestParams,
+    "generate_demos": GenerateDemosParams,
+    "perturb_dataset": PerturbDatasetParams,
 }

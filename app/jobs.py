@@ -17,11 +17,21 @@ from sqlalchemy.orm import Session, sessionmaker
 
 from app.db import session_scope
 from app.job_params import JOB_PARAMS
-from app.models import Job, JobState, utcnow
+from app.models import Dataset, EvalRun, Job, JobState, Policy, utcnow
+
+TABLES = {"datasets": Dataset, "policies": Policy, "eval_runs": EvalRun, "jobs": Job}
 
 
 class UnknownJobKind(ValueError):
     """The kind has no parameter schema."""
+
+
+class InvalidReference(ValueError):
+    """A param names a row that does not exist (or a name that is taken)."""
+
+    def __init__(self, field: str, message: str) -> None:
+        super().__init__(message)
+        self.field = field
 
 
 class LeaseLost(RuntimeError):
@@ -38,6 +48,22 @@ def validate_params(kind: str, params: dict[str, Any]) -> dict[str, Any]:
     if schema is None:
         raise UnknownJobKind(f"unknown job kind {kind!r}; known: {sorted(JOB_PARAMS)}")
     return schema.model_validate(params).model_dump(mode="json")
+
+
+def check_references(s: Session, kind: str, params: dict[str, Any]) -> None:
+    """Ids in params must exist; a dataset-creating job's name must be free."""
+    schema = JOB_PARAMS[kind]
+    for field, table in schema.references.items():
+        value = params.get(field)
+        if value is None:
+            continue
+        model = TABLES[table]
+        if s.get(model, value) is None:
+            raise InvalidReference(field, f"{table} has no row with id {value}")
+    if schema.creates_dataset:
+        name = params["name"]
+        if s.scalar(select(Dataset.id).where(Dataset.name == name)) is not None:
+            raise InvalidReference("name", f"a dataset named {name!r} already exists")
 
 
 @dataclass(frozen=True)
@@ -62,6 +88,7 @@ class JobQueue:
     def enqueue(self, kind: str, params: dict[str, Any] | None = None) -> Job:
         clean = validate_params(kind, params or {})
         with session_scope(self.sessions) as s:
+            check_references(s, kind, clean)
             job = Job(kind=kind, params=clean, max_attempts=self.max_attempts)
             s.add(job)
             s.flush()

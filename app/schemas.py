@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import datetime as dt
-from typing import Any
+from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
@@ -45,3 +45,65 @@ class Health(BaseModel):
     db: str
     queued: int
     running: int
+
+
+OUTCOMES = ("I", "II", "III", "IV")
+
+
+class EpisodePublic(BaseModel):
+    model_config = ConfigDict(from_attributes=True)
+
+    id: int
+    dataset_id: int
+    index: int
+    length: int
+    seed: int | None
+    outcome_auto: str | None
+    outcome_manual: str | None
+    outcome: str | None
+    include: bool
+    tags: list[str]
+    note: str
+    attrs: dict[str, Any]
+
+
+class EpisodeLabels(BaseModel):
+    """A label edit; absent fields are left as they are. outcome_manual=None clears it."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    outcome_manual: Literal["I", "II", "III", "IV"] | None = None
+    include: bool | None = None
+    tags: list[Annotated[str, Field(min_length=1, max_length=40)]] | None = Field(
+        default=None, max_length=32
+    )
+    note: str | None = Field(default=None, max_length=5000)
+
+
+class DatasetPublic(BaseModel):
+    model_config = ConfigDict(from_attributes=True)
+
+    id: int
+    name: str
+    kind: str
+    parent_id: int | None
+    job_id: int | None
+    params: dict[str, Any]
+    stats: dict[str, Any]
+    created_at: dt.datetime
+    n_episodes: int = 0
+
+
+class DatasetDetail(DatasetPublic):
+    episodes: list[EpisodePublic]
+
+
+class SubsetCreate(BaseModel):
+    """A subset view: the first or a random N of the parent's included episodes (no copy)."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    name: str = Field(min_length=1, max_length=200, pattern=r"^[A-Za-z0-9][A-Za-z0-9_.\- ]*$")
+    n: int = Field(ge=1)
+    mode: Literal["first", "random"] = "first"
+    seed: int = Field(default=0, ge=0)

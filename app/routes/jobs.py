@@ -6,7 +6,7 @@ from fastapi import APIRouter, HTTPException, Query
 from pydantic import ValidationError
 
 from app.deps import QueueDep
-from app.jobs import JobNotFound, UnknownJobKind, format_validation_error
+from app.jobs import InvalidReference, JobNotFound, UnknownJobKind, format_validation_error
 from app.schemas import JobCreate, JobList, JobPublic
 
 router = APIRouter(prefix="/api/jobs", tags=["jobs"])
@@ -23,6 +23,9 @@ def create_job(body: JobCreate, queue: QueueDep) -> JobPublic:
         ) from err
     except ValidationError as err:
         raise HTTPException(422, format_validation_error(err)) from err
+    except InvalidReference as err:
+        detail = [{"loc": ["body", "params", err.field], "msg": str(err), "type": "value_error"}]
+        raise HTTPException(422, detail) from err
     return JobPublic.model_validate(job)
 
 

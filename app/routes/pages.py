@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-from fastapi import APIRouter, Form, Request
+from fastapi import APIRouter, Form, HTTPException, Request
 from fastapi.responses import HTMLResponse, RedirectResponse, Response
 from sqlalchemy import func, select
 
 from app.deps import SessionDep, SettingsDep
 from app.job_params import JOB_PARAMS
-from app.models import Dataset, EvalRun, Job, Policy, Study
+from app.models import Dataset, Episode, EvalRun, Job, Policy, Study
 from app.security import TOKEN_COOKIE, token_ok
 
 router = APIRouter(include_in_schema=False)
@@ -40,7 +40,20 @@ def jobs_page(request: Request) -> HTMLResponse:
 @router.get("/datasets", response_class=HTMLResponse)
 def datasets_page(request: Request, session: SessionDep) -> HTMLResponse:
     rows = list(session.scalars(select(Dataset).order_by(Dataset.id.desc())))
-    return render(request, "datasets.html", datasets=rows, page="datasets")
+    counts = dict(
+        session.execute(
+            select(Episode.dataset_id, func.count(Episode.id)).group_by(Episode.dataset_id)
+        ).all()
+    )
+    return render(request, "datasets.html", datasets=rows, counts=counts, page="datasets")
+
+
+@router.get("/datasets/{dataset_id}", response_class=HTMLResponse)
+def dataset_page(request: Request, dataset_id: int, session: SessionDep) -> HTMLResponse:
+    ds = session.get(Dataset, dataset_id)
+    if ds is None:
+        raise HTTPException(404, f"dataset {dataset_id} not found")
+    return render(request, "dataset_detail.html", ds=ds, episodes=ds.episodes, page="datasets")
 
 
 @router.get("/training", response_class=HTMLResponse)

@@ -1,0 +1,64 @@
+// Dataset page: edit labels, create subset views, plot joints and constraint error per episode.
+"use strict";
+
+async function saveLabels(row) {
+  const id = row.getAttribute("data-episode-id");
+  const outcome = row.querySelector(".lbl-outcome").value;
+  const body = {
+    outcome_manual: outcome || null,
+    include: row.querySelector(".lbl-include").checked,
+    tags: row.querySelector(".lbl-tags").value.split(",").map((t) => t.trim()).filter(Boolean),
+    note: row.querySelector(".lbl-note").value,
+  };
+  try {
+    await api("PATCH", `/api/episodes/${id}`, body);
+    showNotice(`Episode ${id} saved`, "info");
+  } catch (err) { showNotice(`Could not save episode ${id}: ${err.message}`); }
+}
+
+async function plotEpisode(id) {
+  let s;
+  try { s = await api("GET", `/api/episodes/${id}/summary.json`); }
+  catch (err) { showNotice(`No plot data for episode ${id}: ${err.message}`); return; }
+  const traces = [];
+  for (let j = 0; j < s.joints[0].length; j++) {
+    traces.push({ x: s.t, y: s.joints.map((q) => q[j]), name: `q${j + 1}`, mode: "lines",
+                  line: { width: 1 }, yaxis: "y" });
+  }
+  traces.push({ x: s.t, y: s.pos_err_cm, name: "pos err (cm)", mode: "lines", yaxis: "y2",
+                line: { color: "#d33b3b", width: 2 } });
+  traces.push({ x: s.t, y: s.rot_err_deg, name: "rot err (deg)", mode: "lines", yaxis: "y2",
+                line: { color: "#e8812b", width: 2, dash: "dot" } });
+  const shapes = (s.lock_intervals || []).map(([a, b]) => ({ type: "rect", xref: "x", yref: "paper",
+    x0: a, x1: b, y0: 0, y1: 1, fillcolor: "#2f6fdf", opacity: 0.08, line: { width: 0 } }));
+  Plotly.newPlot("episode-plot", traces, {
+    margin: { t: 10, r: 60, l: 50, b: 40 }, shapes,
+    xaxis: { title: { text: "time (s)" } },
+    yaxis: { title: { text: "joint angle (rad)" }, domain: [0.35, 1] },
+    yaxis2: { title: { text: "X_LR error vs lock" }, domain: [0, 0.28] },
+    legend: { orientation: "h" },
+  }, { responsive: true });
+  document.getElementById("plot-title").textContent = `${id}`;
+}
+
+document.getElementById("episodes-table").addEventListener("click", (ev) => {
+  const row = ev.target.closest("tr[data-episode-id]");
+  if (!row) return;
+  if (ev.target.classList.contains("lbl-save")) saveLabels(row);
+  if (ev.target.classList.contains("show-plot")) plotEpisode(row.getAttribute("data-episode-id"));
+});
+
+document.getElementById("subset-form").addEventListener("submit", async (ev) => {
+  ev.preventDefault();
+  const body = {
+    name: document.getElementById("sub-name").value, n: Number(document.getElementById("sub-n").value),
+    mode: document.getElementById("sub-mode").value, seed: Number(document.getElementById("sub-seed").value),
+  };
+  try {
+    const ds = await api("POST", `/api/datasets/${DATASET_ID}/subset`, body);
+    window.location.href = `/datasets/${ds.id}`;
+  } catch (err) { showNotice(`Could not create subset: ${err.message}`); }
+});
+
+const first = document.querySelector("#episodes-table tr[data-episode-id]");
+if (first) plotEpisode(first.getAttribute("data-episode-id"));
