@@ -3,9 +3,9 @@ worker stack; the worker re-validates with the same models before running a job.
 
 from __future__ import annotations
 
-from typing import Annotated, ClassVar, Literal
+from typing import Annotated, Any, ClassVar, Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator
 
 
 class JobParams(BaseModel):
@@ -66,9 +66,34 @@ class PerturbDatasetParams(JobParams):
     arm: Literal["right", "left", "both"] = "right"
 
 
+class TrainPolicyParams(JobParams):
+    """Diffusion Policy training on a dataset's included episodes (worker/policy/config.py
+    documents the presets; `overrides` are dotted config paths, e.g. {"train.num_steps": 500})."""
+
+    references: ClassVar[dict[str, str]] = {"dataset_id": "datasets"}
+
+    dataset_id: int = Field(ge=1)
+    name: str = Field(default="", max_length=200)
+    preset: Literal["smoke", "cpu", "paper"] = "smoke"
+    overrides: dict[str, Any] = Field(default_factory=dict)
+
+    @field_validator("overrides")
+    @classmethod
+    def _overrides_apply(cls, value: dict[str, Any], info: ValidationInfo) -> dict[str, Any]:
+        # The config module is plain dataclasses (no torch): safe to import in the app.
+        from worker.policy.config import ConfigError, make_config
+
+        try:
+            make_config(info.data.get("preset", "smoke"), value)
+        except ConfigError as err:
+            raise ValueError(str(err)) from err
+        return value
+
+
 JOB_PARAMS: dict[str, type[JobParams]] = {
     "noop": NoopParams,
     "selftest": SelftestParams,
     "generate_demos": GenerateDemosParams,
     "perturb_dataset": PerturbDatasetParams,
+    "train_policy": TrainPolicyParams,
 }

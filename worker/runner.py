@@ -15,6 +15,9 @@ Handler = Callable[[JobContext, Any], dict]
 HANDLERS: dict[str, str] = {
     "noop": "worker.jobs.noop:run_noop",
     "selftest": "worker.jobs.selftest:run_selftest",
+    "train_policy": "worker.jobs.training:run_train_policy",
+    "generate_demos": "worker.jobs.datasets:run_generate_demos",
+    "perturb_dataset": "worker.jobs.datasets:run_perturb_dataset",
 }
 
 

@@ -59,7 +59,16 @@ def dataset_page(request: Request, dataset_id: int, session: SessionDep) -> HTML
 @router.get("/training", response_class=HTMLResponse)
 def training_page(request: Request, session: SessionDep) -> HTMLResponse:
     rows = list(session.scalars(select(Policy).order_by(Policy.id.desc())))
-    return render(request, "training.html", policies=rows, page="training")
+    datasets = list(session.scalars(select(Dataset).order_by(Dataset.id.desc())))
+    return render(request, "training.html", policies=rows, datasets=datasets, page="training")
+
+
+@router.get("/training/{policy_id}", response_class=HTMLResponse)
+def training_run_page(request: Request, policy_id: int, session: SessionDep) -> HTMLResponse:
+    policy = session.get(Policy, policy_id)
+    if policy is None:
+        raise HTTPException(404, f"policy {policy_id} not found")
+    return render(request, "training_run.html", policy=policy, page="training")
 
 
 @router.get("/evaluation", response_class=HTMLResponse)

@@ -33,7 +33,7 @@ async function plotEpisode(id) {
     x0: a, x1: b, y0: 0, y1: 1, fillcolor: "#2f6fdf", opacity: 0.08, line: { width: 0 } }));
   Plotly.newPlot("episode-plot", traces, {
     margin: { t: 10, r: 60, l: 50, b: 40 }, shapes,
-    xaxis: { title: { text: "time (s)" } },
+    xaxis: { title: { text: "time (s)" }, anchor: "y2" },
     yaxis: { title: { text: "joint angle (rad)" }, domain: [0.35, 1] },
     yaxis2: { title: { text: "X_LR error vs lock" }, domain: [0, 0.28] },
     legend: { orientation: "h" },

@@ -1,0 +1,203 @@
+"""`generate_demos` and `perturb_dataset`: produce episodes into a zarr store, one DB row each.
+
+Crash consistency: an episode's side files are written first, then it is appended to the
+store (atomic: its `episode_ends` entry is the commit point), then its DB row is inserted. A
+retried job (its worker died) opens the store in append mode, which drops any torn append,
+inserts rows for committed episodes the DB has not seen, and continues where it stopped.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from sqlalchemy import select
+
+from app.db import session_scope
+from app.job_params import GenerateDemosParams, PerturbDatasetParams
+from app.models import Dataset, Episode
+from worker.context import JobContext
+from worker.data import artifacts
+from worker.data.stats import dataset_stats, episode_summary, episode_transport_error
+from worker.data.store import EpisodeStore
+
+
+def episode_seed(base_seed: int, k: int) -> int:
+    """Per-episode seed: distinct, reproducible, independent of how many processes ran."""
+    return int(np.random.SeedSequence([base_seed, k]).generate_state(1)[0] & 0x7FFFFFFF)
+
+
+def _dataset_for_job(ctx: JobContext, name: str, kind: str, params: dict, parent_id=None):
+    """The job's dataset row (created on first run, reused on a retry) and its store path."""
+    rel = Path("datasets") / f"job_{ctx.job_id:06d}" / "store.zarr"
+    with session_scope(ctx.sessions) as s:
+        ds = s.scalar(select(Dataset).where(Dataset.job_id == ctx.job_id))
+        if ds is None:
+            ds = Dataset(
+                name=name,
+                kind=kind,
+                job_id=ctx.job_id,
+                parent_id=parent_id,
+                store_path=str(rel),
+                params=params,
+            )
+            s.add(ds)
+            s.flush()
+        return ds.id, ctx.data_dir / rel
+
+
+def _open_store(path: Path, attrs: dict[str, Any]) -> EpisodeStore:
+    if (path / "zarr.json").exists():
+        return EpisodeStore.open(path, mode="a")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    return EpisodeStore.create(path, attrs)
+
+
+def _reconcile(ctx: JobContext, dataset_id: int, store: EpisodeStore) -> None:
+    """Insert DB rows for committed store episodes that have none (a crash between the
+    store commit and the DB insert); drop rows that point past the store (cannot normally
+    happen, but the store is what holds the data)."""
+    with session_scope(ctx.sessions) as s:
+        rows = {
+            e.index: e for e in s.scalars(select(Episode).where(Episode.dataset_id == dataset_id))
+        }
+        for idx, ep in rows.items():
+            if idx >= store.n_episodes:
+                s.delete(ep)
+        for i in range(store.n_episodes):
+            if i not in rows:
+                s.add(_episode_row(dataset_id, i, _length(store, i), store.episode_attrs(i)))
+
+
+def _length(store: EpisodeStore, i: int) -> int:
+    a, b = store.episode_range(i)
+    return b - a
+
+
+def _episode_row(dataset_id: int, index: int, length: int, attrs: dict[str, Any]) -> Episode:
+    outcome = (attrs.get("outcome") or {}).get("outcome")
+    tags = ["push"] if attrs.get("pushed") else []
+    if attrs.get("perturbation"):
+        tags.append(f"eta={attrs['perturbation']['eta']}")
+    keep = {
+        k: attrs[k]
+        for k in ("distribution", "box_start", "pushed", "lock_intervals", "perturbation",
+                  "source_episode", "transport_error", "duration")
+        if k in attrs
+    }  # fmt: skip
+    return Episode(
+        dataset_id=dataset_id,
+        index=index,
+        length=length,
+        seed=attrs.get("seed"),
+        outcome_auto=outcome,
+        tags=tags,
+        attrs={**keep, "store_index": index},
+    )
+
+
+def commit_episode(
+    ctx: JobContext,
+    dataset_id: int,
+    store: EpisodeStore,
+    data: dict[str, np.ndarray],
+    stream: dict[str, np.ndarray],
+    attrs: dict[str, Any],
+    thumbnail: np.ndarray | None,
+) -> int:
+    """Side files, then the store append (commit point), then the DB row."""
+    i = store.n_episodes
+    hz = float(attrs.get("policy_hz", 10.0))
+    attrs = {**attrs, "transport_error": episode_transport_error(data)}
+    artifacts.save_stream(store.path, i, stream)
+    artifacts.save_summary(store.path, i, episode_summary(data, attrs, hz))
+    if thumbnail is not None:
+        artifacts.save_thumbnail(store.path, i, thumbnail)
+    idx = store.append_episode(data, attrs)
+    with session_scope(ctx.sessions) as s:
+        s.add(_episode_row(dataset_id, idx, len(data["actions"]), attrs))
+    return idx
+
+
+def finalize_stats(ctx: JobContext, dataset_id: int, store: EpisodeStore, extra: dict) -> dict:
+    attrs = [store.episode_attrs(i) for i in range(store.n_episodes)]
+    stats = dataset_stats(
+        [_length(store, i) for i in range(store.n_episodes)],
+        [(a.get("outcome") or {}).get("outcome") for a in attrs],
+        [a.get("transport_error", {}) for a in attrs],
+    )
+    stats.update(extra)
+    with session_scope(ctx.sessions) as s:
+        s.get(Dataset, dataset_id).stats = stats
+    return stats
+
+
+# ---- generate_demos --------------------------------------------------------------------------
+
+
+def _demo_worker_init(image_size: int, obs_mode: str) -> None:
+    import torch  # noqa: F401 - keep BLAS threads from fighting the sim
+
+    global _DEMO  # the pool process's own env, reused across its episodes
+    _DEMO = _make_demonstrator(image_size, obs_mode)
+
+
+def _make_demonstrator(image_size: int, obs_mode: str):  # noqa: ANN202
+    from worker.demos.expert import Demonstrator, ExpertConfig
+    from worker.sim.cameras import CameraConfig
+    from worker.sim.env import BimanualBoxEnv, EnvConfig
+
+    env = BimanualBoxEnv(EnvConfig(cameras=CameraConfig(width=image_size, height=image_size)))
+    return Demonstrator(env, ExpertConfig(images=obs_mode == "image"))
+
+
+def _run_demo(demo, seed: int, distribution: str) -> tuple[dict, dict, dict, np.ndarray]:  # noqa: ANN001
+    ep = demo.run(seed=seed, distribution=distribution)
+    rgb = demo.env.cameras.render("cam_front")[0] if demo.env.cameras else None
+    return ep.data, ep.stream, ep.attrs, rgb
+
+
+def _run_demo_in_pool(args: tuple[int, str]) -> tuple[dict, dict, dict, np.ndarray]:
+    return _run_demo(_DEMO, *args)
+
+
+def _episodes(params: GenerateDemosParams, seeds: list[int]) -> Iterator[tuple]:
+    """Demonstrations in seed order, from this process or a pool of `processes`."""
+    if params.processes == 1 or len(seeds) <= 1:
+        demo = _make_demonstrator(params.image_size, params.obs_mode)
+        try:
+            for seed in seeds:
+                yield _run_demo(demo, seed, params.distribution)
+        finally:
+            demo.env.close()
+        return
+    import multiprocessing as mp
+
+    ctx = mp.get_context("spawn")
+    with ctx.Pool(
+        params.processes, _demo_worker_init, (params.image_size, params.obs_mode)
+    ) as pool:
+        yield from pool.imap(_run_demo_in_pool, [(s, params.distribution) for s in seeds])
+
+
+def run_generate_demos(ctx: JobContext, params: GenerateDemosParams) -> dict[str, Any]:
+    dataset_id, path = _dataset_for_job(ctx, params.name, "scripted", params.model_dump())
+    store = _open_store(path, {"kind": "scripted", "params": params.model_dump()})
+    _reconcile(ctx, dataset_id, store)
+    start = store.n_episodes
+    seeds = [episode_seed(params.seed, k) for k in range(start, params.n_episodes)]
+    ctx.progress(start / params.n_episodes, f"{start}/{params.n_episodes} episodes", force=True)
+    for k, (data, stream, attrs, rgb) in enumerate(_episodes(params, seeds), start=start):
+        commit_episode(ctx, dataset_id, store, data, stream, attrs, rgb)
+        outcome = attrs["outcome"]["outcome"]
+        ctx.progress((k + 1) / params.n_episodes, f"{k + 1}/{params.n_episodes} ({outcome})")
+    stats = finalize_stats(ctx, dataset_id, store, {"resumed_at": start or None})
+    return {"dataset_id": dataset_id, "episodes": store.n_episodes, "stats": stats}
+
+
+def run_perturb_dataset(ctx: JobContext, params: PerturbDatasetParams) -> dict[str, Any]:
+    from worker.demos.perturb import run_perturbation
+
+    return run_perturbation(ctx, params)
