@@ -63,7 +63,7 @@ class PerturbDatasetParams(JobParams):
     alpha: float = Field(default=0.01, ge=0.0, le=10.0, description="OU mean reversion")
     seed: int = Field(default=0, ge=0, le=2**31 - 1)
     max_retries: int = Field(default=5, ge=0, le=50)
-    arm: Literal["right", "left", "both"] = "right"
+    arm: Literal["both", "left", "right"] = "both"
 
 
 class TrainPolicyParams(JobParams):
@@ -90,10 +90,31 @@ class TrainPolicyParams(JobParams):
         return value
 
 
+class TeleopSessionParams(JobParams):
+    """A live teleop session: a viser server on a free port of CLAB_TELEOP_PORT_RANGE."""
+
+    distribution: Literal["train", "eval"] = "train"
+    seed: int = Field(default=0, ge=0, le=2**31 - 1)
+    idle_timeout_s: float = Field(default=900.0, ge=2.0, le=86_400.0)
+    cameras: bool = True
+    camera_hz: float = Field(default=5.0, ge=0.0, le=30.0)
+    image_size: int = Field(default=96, ge=16, le=256)
+    dataset_name: DatasetName = "teleop"
+
+
+class TeleopReplayParams(JobParams):
+    """Replay one stored episode in a viser view (time slider, play/pause, speed)."""
+
+    episode_id: int = Field(ge=1)
+    idle_timeout_s: float = Field(default=600.0, ge=2.0, le=86_400.0)
+
+
 JOB_PARAMS: dict[str, type[JobParams]] = {
     "noop": NoopParams,
     "selftest": SelftestParams,
     "generate_demos": GenerateDemosParams,
     "perturb_dataset": PerturbDatasetParams,
     "train_policy": TrainPolicyParams,
+    "teleop_session": TeleopSessionParams,
+    "teleop_replay": TeleopReplayParams,
 }

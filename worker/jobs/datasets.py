@@ -197,7 +197,70 @@ def run_generate_demos(ctx: JobContext, params: GenerateDemosParams) -> dict[str
     return {"dataset_id": dataset_id, "episodes": store.n_episodes, "stats": stats}
 
 
-def run_perturb_dataset(ctx: JobContext, params: PerturbDatasetParams) -> dict[str, Any]:
-    from worker.demos.perturb import run_perturbation
+# ---- perturb_dataset -------------------------------------------------------------------------
 
-    return run_perturbation(ctx, params)
+
+def _env_like(source_keys: list[str], sample: dict[str, np.ndarray]):  # noqa: ANN202
+    """An env rendering the same cameras at the same size as the source (none if it has none)."""
+    from worker.sim.cameras import CameraConfig
+    from worker.sim.env import BimanualBoxEnv, EnvConfig
+
+    cams = [k for k in source_keys if k.startswith("cam_")]
+    if not cams:
+        return BimanualBoxEnv(EnvConfig(cameras=CameraConfig())), False
+    h, w = sample[cams[0]].shape[1:3]
+    return BimanualBoxEnv(EnvConfig(cameras=CameraConfig(width=w, height=h))), True
+
+
+def run_perturb_dataset(ctx: JobContext, params: PerturbDatasetParams) -> dict[str, Any]:
+    from worker.data.catalog import open_dataset, store_index
+    from worker.demos.perturb import regenerate
+
+    with session_scope(ctx.sessions) as s:
+        src_ds, src_view, src_rows = open_dataset(s, ctx.data_dir, params.source_dataset_id)
+        src_indices = [store_index(e) for e in src_rows]
+    src_store = src_view.parent
+    dataset_id, path = _dataset_for_job(
+        ctx, params.name, "perturbed", params.model_dump(), parent_id=src_ds.id
+    )
+    store = _open_store(path, {"kind": "perturbed", "params": params.model_dump()})
+    _reconcile(ctx, dataset_id, store)
+    done = {store.episode_attrs(i).get("source_episode") for i in range(store.n_episodes)}
+    first = src_store.episode(src_indices[0])
+    env, images = _env_like(src_store.keys, first)
+    retried, dropped, attempts_total = 0, [], 0
+    n = len(src_indices)
+    try:
+        for j, si in enumerate(src_indices):
+            if si in done:
+                continue
+            data = src_store.episode(si)
+            attrs = src_store.episode_attrs(si)
+            stream = artifacts.load_stream(src_store.path, si)
+            kept = None
+            for attempt in range(params.max_retries + 1):
+                attempts_total += 1
+                rng = np.random.default_rng([params.seed, si, attempt])
+                out = regenerate(
+                    env, data, stream, attrs, params.eta, params.alpha, params.arm, rng, images
+                )
+                ctx.check()
+                if out[2]["outcome"]["outcome"] == "I":
+                    kept = out
+                    break
+            if kept is None:
+                dropped.append(si)
+            else:
+                retried += attempt > 0
+                p_data, p_stream, p_attrs = kept
+                p_attrs["perturbation"]["attempts"] = attempt + 1
+                p_attrs.update(source_episode=si, source_dataset=src_ds.id)
+                rgb = env.cameras.render("cam_front")[0] if env.cameras else None
+                commit_episode(ctx, dataset_id, store, p_data, p_stream, p_attrs, rgb)
+            ctx.progress((j + 1) / n, f"{j + 1}/{n} source episodes, {len(dropped)} dropped")
+    finally:
+        env.close()
+    report = {"eta": params.eta, "retried": retried, "dropped": dropped,
+              "regenerations": attempts_total}  # fmt: skip
+    stats = finalize_stats(ctx, dataset_id, store, {"perturbation": report})
+    return {"dataset_id": dataset_id, "episodes": store.n_episodes, "stats": stats}

@@ -1,0 +1,99 @@
+"""Ornstein-Uhlenbeck perturbation: the noise against its closed-form moments, eta = 0
+reproducing the source exactly, and the perturb_dataset job over real physics."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from worker.demos.perturb import ou_path, perturb_commands
+
+
+def test_ou_variance_matches_closed_form():
+    # dZ = -a Z dt + eta dW, Z0 = 0:  Var Z_t = eta^2 (1 - exp(-2 a t)) / (2 a)
+    alpha, eta, dt, n, paths = 0.5, 0.01, 0.01, 400, 600
+    rng = np.random.default_rng(0)
+    active = np.ones(n, dtype=bool)
+    Z = np.stack([ou_path(n, dt, alpha, eta, active, rng) for _ in range(paths)])  # (P, n, 6)
+    t = dt * np.arange(1, n + 1)
+    var_true = eta**2 * (1 - np.exp(-2 * alpha * t)) / (2 * alpha)
+    var_emp = Z.var(axis=(0, 2))
+    # 3600 samples per time: relative standard error of a variance ~ sqrt(2/3600) = 2.4 %
+    assert np.allclose(var_emp[100:], var_true[100:], rtol=0.1)
+    assert abs(Z.mean()) < 4 * eta * np.sqrt(t[-1] / (paths * 6))
+
+
+def test_ou_is_frozen_outside_transport_and_zero_for_eta_zero():
+    rng = np.random.default_rng(1)
+    active = np.zeros(50, dtype=bool)
+    active[10:30] = True
+    Z = ou_path(50, 0.01, 0.01, 0.005, active, rng)
+    assert np.all(Z[:10] == 0)
+    assert np.all(Z[30:] == Z[29])  # held after transport: no jump when the grippers let go
+    assert np.all(ou_path(50, 0.01, 0.01, 0.0, active, rng) == 0)
+
+
+def test_perturbed_commands_move_only_the_perturbed_arm_by_the_noise():
+    from worker.robot.kinematics import fk_world_batch
+    from worker.sim.scene import Q_HOME
+
+    q = np.tile(np.array(Q_HOME * 2), (40, 1))
+    transport = np.zeros(40, dtype=bool)
+    transport[5:] = True
+    out = perturb_commands(q, transport, (1,), 0.01, 0.01, 0.01, np.random.default_rng(2))
+    assert np.array_equal(out.q_cmd[:, :7], q[:, :7])  # the left arm is untouched
+    assert out.ik_failures == 0
+    X0 = fk_world_batch(q)[1]
+    X1 = fk_world_batch(out.q_cmd)[1]
+    dp = X1[:, :3, 3] - X0[:, :3, 3]
+    assert np.allclose(dp, out.Z[:, 1, :3], atol=1e-9)  # the tool moved exactly by Z_pos
+
+
+@pytest.fixture(scope="module")
+def source_episode():
+    from worker.demos.expert import Demonstrator, ExpertConfig
+    from worker.sim.env import BimanualBoxEnv, EnvConfig
+
+    env = BimanualBoxEnv(EnvConfig(cameras=None))
+    ep = Demonstrator(env, ExpertConfig(images=False)).run(seed=21)
+    yield env, ep
+    env.close()
+
+
+def test_eta_zero_regeneration_reproduces_the_source_exactly(source_episode):
+    from worker.demos.perturb import regenerate
+
+    env, ep = source_episode
+    data, stream, attrs = regenerate(
+        env, ep.data, ep.stream, ep.attrs, 0.0, 0.01, "both", np.random.default_rng(0), False
+    )
+    assert set(data) == set(ep.data)
+    for key in ep.data:
+        assert np.array_equal(data[key], ep.data[key]), key
+    assert attrs["outcome"]["outcome"] == ep.attrs["outcome"]["outcome"]
+
+
+def test_transport_error_grows_with_eta(source_episode):
+    from worker.data.stats import episode_transport_error
+    from worker.demos.perturb import perturb_commands
+
+    _, ep = source_episode
+    transport = np.asarray(ep.stream["lock"], dtype=bool)
+    errs = []
+    for eta in (0.001, 0.0025, 0.005):
+        e = []
+        for seed in range(4):
+            out = perturb_commands(
+                ep.stream["q_cmd"], transport, (0, 1), eta, 0.01, 0.01,
+                np.random.default_rng(seed),
+            )  # fmt: skip
+            # score the noisy commands as a dataset would (actions at the knots)
+            idx = np.searchsorted(ep.stream["t"], np.arange(len(ep.data["actions"])) / 10.0)
+            idx = np.minimum(idx, len(out.q_cmd) - 1)
+            data = {"actions": out.q_cmd[idx], "joints": out.q_cmd[idx],
+                    "teleop_lock": transport[idx]}  # fmt: skip
+            e.append(episode_transport_error(data)["commanded"]["pos_cm_mean"])
+        errs.append(np.mean(e))
+    assert errs[0] < errs[1] < errs[2]
+    # linear in eta: the ratio of errors follows the ratio of etas within sampling noise
+    assert 3.0 < errs[2] / errs[0] < 7.0
