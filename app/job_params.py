@@ -5,7 +5,14 @@ from __future__ import annotations
 
 from typing import Annotated, Any, ClassVar, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationInfo,
+    field_validator,
+    model_validator,
+)
 
 
 class JobParams(BaseModel):
@@ -109,6 +116,27 @@ class TeleopReplayParams(JobParams):
     idle_timeout_s: float = Field(default=600.0, ge=2.0, le=86_400.0)
 
 
+class EvaluateParams(JobParams):
+    """Seeded rollouts of a trained policy (policy_id) or the scripted baseline."""
+
+    references: ClassVar[dict[str, str]] = {"policy_id": "policies"}
+
+    policy_id: int | None = Field(default=None, ge=1)
+    baseline: Literal["scripted"] | None = None
+    n_trials: int = Field(default=20, ge=1, le=2000)
+    seed: int = Field(default=0, ge=0, le=2**31 - 1)
+    processes: int = Field(default=1, ge=1, le=16)
+    distribution: Literal["eval", "train"] = "eval"
+    max_duration_s: float = Field(default=40.0, gt=0, le=600)
+    num_inference_steps: int | None = Field(default=None, ge=1, le=100)
+
+    @model_validator(mode="after")
+    def _one_policy(self) -> EvaluateParams:
+        if (self.policy_id is None) == (self.baseline is None):
+            raise ValueError("policy_id: give exactly one of policy_id or baseline")
+        return self
+
+
 JOB_PARAMS: dict[str, type[JobParams]] = {
     "noop": NoopParams,
     "selftest": SelftestParams,
@@ -117,4 +145,5 @@ JOB_PARAMS: dict[str, type[JobParams]] = {
     "train_policy": TrainPolicyParams,
     "teleop_session": TeleopSessionParams,
     "teleop_replay": TeleopReplayParams,
+    "evaluate": EvaluateParams,
 }

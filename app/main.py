@@ -12,7 +12,7 @@ from fastapi.templating import Jinja2Templates
 from app.config import Settings
 from app.db import make_engine, make_session_factory
 from app.jobs import JobQueue
-from app.routes import datasets, health, jobs, pages, policies
+from app.routes import datasets, evals, health, jobs, pages, policies, teleop
 from app.security import TokenMiddleware
 
 FRONTEND = Path(__file__).resolve().parent.parent / "frontend"
@@ -46,6 +46,6 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     def plotly_bundle() -> FileResponse:
         return FileResponse(plotly_js, media_type="text/javascript")
 
-    for module in (health, jobs, datasets, policies, pages):
+    for module in (health, jobs, datasets, policies, evals, teleop, pages):
         app.include_router(module.router)
     return app

@@ -74,7 +74,22 @@ def training_run_page(request: Request, policy_id: int, session: SessionDep) -> 
 @router.get("/evaluation", response_class=HTMLResponse)
 def evaluation_page(request: Request, session: SessionDep) -> HTMLResponse:
     rows = list(session.scalars(select(EvalRun).order_by(EvalRun.id.desc())))
-    return render(request, "evaluation.html", runs=rows, page="evaluation")
+    policies = list(session.scalars(select(Policy).order_by(Policy.id.desc())))
+    return render(request, "evaluation.html", runs=rows, policies=policies, page="evaluation")
+
+
+@router.get("/evaluation/compare", response_class=HTMLResponse)
+def evaluation_compare_page(request: Request, runs: str = "") -> HTMLResponse:
+    return render(request, "evaluation_compare.html", run_ids=runs, page="evaluation")
+
+
+@router.get("/evaluation/{run_id}", response_class=HTMLResponse)
+def evaluation_run_page(request: Request, run_id: int, session: SessionDep) -> HTMLResponse:
+    run = session.get(EvalRun, run_id)
+    if run is None:
+        raise HTTPException(404, f"evaluation run {run_id} not found")
+    policy = session.get(Policy, run.policy_id) if run.policy_id else None
+    return render(request, "evaluation_run.html", run=run, policy=policy, page="evaluation")
 
 
 @router.get("/studies", response_class=HTMLResponse)

@@ -1,0 +1,94 @@
+"""/api/evals: evaluation runs (summary statistics) and their trials."""
+
+from __future__ import annotations
+
+import datetime as dt
+from typing import Any
+
+from fastapi import APIRouter, HTTPException, Query
+from pydantic import BaseModel, ConfigDict
+from sqlalchemy import select
+
+from app.deps import SessionDep
+from app.models import EvalRun, EvalTrial
+
+router = APIRouter(prefix="/api/evals", tags=["evaluation"])
+
+
+class TrialPublic(BaseModel):
+    model_config = ConfigDict(from_attributes=True)
+
+    id: int
+    run_id: int
+    index: int
+    seed: int
+    outcome: str | None
+    box_pose: list[Any]
+    metrics: dict[str, Any]
+    artifact_path: str | None
+
+
+class EvalRunPublic(BaseModel):
+    model_config = ConfigDict(from_attributes=True)
+
+    id: int
+    policy_id: int | None
+    baseline: str | None
+    job_id: int | None
+    n_trials: int
+    seed: int
+    params: dict[str, Any]
+    summary: dict[str, Any]
+    created_at: dt.datetime
+
+
+class EvalRunDetail(EvalRunPublic):
+    trials: list[TrialPublic]
+
+
+def run_or_404(session: SessionDep, run_id: int) -> EvalRun:
+    run = session.get(EvalRun, run_id)
+    if run is None:
+        raise HTTPException(404, f"evaluation run {run_id} not found")
+    return run
+
+
+def parse_ids(text: str) -> list[int]:
+    try:
+        ids = [int(x) for x in text.split(",") if x.strip()]
+    except ValueError as err:
+        raise HTTPException(
+            422, [{"loc": ["query", "runs"], "msg": "comma-separated run ids"}]
+        ) from err
+    if not ids or len(ids) > 50:
+        raise HTTPException(422, [{"loc": ["query", "runs"], "msg": "1 to 50 run ids"}])
+    return ids
+
+
+@router.get("", response_model=list[EvalRunPublic])
+def list_runs(session: SessionDep, runs: str | None = Query(default=None)) -> list[EvalRunPublic]:
+    stmt = select(EvalRun).order_by(EvalRun.id.desc())
+    if runs:
+        ids = parse_ids(runs)
+        stmt = stmt.where(EvalRun.id.in_(ids))
+    return [EvalRunPublic.model_validate(r) for r in session.scalars(stmt)]
+
+
+@router.get("/{run_id}", response_model=EvalRunDetail)
+def get_run(run_id: int, session: SessionDep) -> EvalRunDetail:
+    run = run_or_404(session, run_id)
+    base = EvalRunPublic.model_validate(run)
+    return EvalRunDetail(
+        **base.model_dump(), trials=[TrialPublic.model_validate(t) for t in run.trials]
+    )
+
+
+@router.get("/{run_id}/trials/{index}", response_model=TrialPublic)
+def get_trial(run_id: int, index: int, session: SessionDep) -> TrialPublic:
+    run_or_404(session, run_id)
+    trial = session.scalar(
+        select(EvalTrial).where(EvalTrial.run_id == run_id, EvalTrial.index == index)
+    )
+    if trial is None:
+        raise HTTPException(404, f"trial {index} of run {run_id} not found")
+    return TrialPublic.model_validate(trial)

@@ -1,0 +1,79 @@
+"""Teleop and replay sessions: worker jobs that serve a viser view; the pages embed it.
+
+A session's viser URL is the first word after "viser " in its job's progress message (the
+worker writes it as soon as the server listens). The app never imports viser or pybullet.
+"""
+
+from __future__ import annotations
+
+import re
+
+from fastapi import APIRouter, HTTPException, Request
+from fastapi.responses import HTMLResponse
+from pydantic import BaseModel, Field
+
+from app.deps import QueueDep, SessionDep
+from app.models import Episode, Job
+from app.schemas import JobPublic
+
+router = APIRouter(tags=["teleop"])
+KINDS = ("teleop_session", "teleop_replay")
+URL_RE = re.compile(r"viser (https?://\S+)")
+
+
+class SessionPublic(BaseModel):
+    job: JobPublic
+    url: str | None = Field(description="viser view, once the worker serves it")
+    status: str = Field(description="the session's status line (after the URL)")
+
+
+class ReplayCreate(BaseModel):
+    episode_id: int = Field(ge=1)
+
+
+def session_public(job: Job) -> SessionPublic:
+    m = URL_RE.search(job.message or "")
+    url = m.group(1) if m and job.state == "running" else None
+    status = (job.message or "").split(" | ", 1)[1] if " | " in (job.message or "") else ""
+    return SessionPublic(job=JobPublic.model_validate(job), url=url, status=status)
+
+
+@router.get("/api/teleop/sessions", response_model=list[SessionPublic])
+def list_sessions(queue: QueueDep, kind: str = "teleop_session") -> list[SessionPublic]:
+    """Queued and running sessions of `kind` (teleop_session or teleop_replay), newest first."""
+    if kind not in KINDS:
+        raise HTTPException(422, f"kind must be one of {KINDS}")
+    jobs = [j for st in ("running", "queued") for j in queue.list(state=st, kind=kind)]
+    return [session_public(j) for j in sorted(jobs, key=lambda j: -j.id)]
+
+
+@router.get("/api/teleop/sessions/{job_id}", response_model=SessionPublic)
+def get_session(job_id: int, session: SessionDep) -> SessionPublic:
+    job = session.get(Job, job_id)
+    if job is None or job.kind not in KINDS:
+        raise HTTPException(404, f"teleop session {job_id} not found")
+    return session_public(job)
+
+
+@router.post("/api/teleop/replays", response_model=SessionPublic, status_code=201)
+def open_replay(body: ReplayCreate, queue: QueueDep, session: SessionDep) -> SessionPublic:
+    """Reuse a live replay job of this episode, or enqueue one."""
+    if session.get(Episode, body.episode_id) is None:
+        raise HTTPException(
+            422, [{"loc": ["body", "episode_id"], "msg": "episode not found", "type": "value_error"}]
+        )
+    for st in ("running", "queued"):
+        for j in queue.list(state=st, kind="teleop_replay"):
+            if j.params.get("episode_id") == body.episode_id and not j.cancel_requested:
+                return session_public(j)
+    return session_public(queue.enqueue("teleop_replay", {"episode_id": body.episode_id}))
+
+
+@router.get("/replay/episodes/{episode_id}", response_class=HTMLResponse, include_in_schema=False)
+def replay_page(request: Request, episode_id: int, session: SessionDep) -> HTMLResponse:
+    ep = session.get(Episode, episode_id)
+    if ep is None:
+        raise HTTPException(404, f"episode {episode_id} not found")
+    return request.app.state.templates.TemplateResponse(
+        request, "replay.html", {"ep": ep, "ds": ep.dataset, "page": "datasets"}
+    )
