@@ -137,6 +137,18 @@ class EvaluateParams(JobParams):
         return self
 
 
+class AnalyzeRunParams(JobParams):
+    """Curvature of the constraint manifold at every held knot of a run, and its statistics."""
+
+    references: ClassVar[dict[str, str]] = {"run_id": "eval_runs"}
+
+    run_id: int = Field(ge=1)
+    n_boot: int = Field(default=1000, ge=100, le=100_000)
+    n_perm: int = Field(default=999, ge=99, le=100_000)
+    seed: int = Field(default=0, ge=0, le=2**31 - 1)
+    kde_scale: Literal["linear", "log"] = "linear"
+
+
 JOB_PARAMS: dict[str, type[JobParams]] = {
     "noop": NoopParams,
     "selftest": SelftestParams,
@@ -146,4 +158,5 @@ JOB_PARAMS: dict[str, type[JobParams]] = {
     "teleop_session": TeleopSessionParams,
     "teleop_replay": TeleopReplayParams,
     "evaluate": EvaluateParams,
+    "analyze_run": AnalyzeRunParams,
 }

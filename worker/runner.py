@@ -18,6 +18,10 @@ HANDLERS: dict[str, str] = {
     "train_policy": "worker.jobs.training:run_train_policy",
     "generate_demos": "worker.jobs.datasets:run_generate_demos",
     "perturb_dataset": "worker.jobs.datasets:run_perturb_dataset",
+    "evaluate": "worker.jobs.evaluation:run_evaluate",
+    "analyze_run": "worker.jobs.analysis:run_analyze_run",
+    "teleop_session": "worker.jobs.teleop:run_teleop_session",
+    "teleop_replay": "worker.jobs.teleop:run_teleop_replay",
 }
 
 
