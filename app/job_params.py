@@ -110,10 +110,17 @@ class TeleopSessionParams(JobParams):
 
 
 class TeleopReplayParams(JobParams):
-    """Replay one stored episode in a viser view (time slider, play/pause, speed)."""
+    """Replay one stored episode or evaluation trial in a viser view (slider, play, speed)."""
 
-    episode_id: int = Field(ge=1)
+    episode_id: int | None = Field(default=None, ge=1)
+    trial_id: int | None = Field(default=None, ge=1)
     idle_timeout_s: float = Field(default=600.0, ge=2.0, le=86_400.0)
+
+    @model_validator(mode="after")
+    def _exactly_one(self) -> TeleopReplayParams:
+        if (self.trial_id is None) == (self.episode_id is None):
+            raise ValueError("give exactly one of episode_id and trial_id")
+        return self
 
 
 class EvaluateParams(JobParams):

@@ -60,7 +60,8 @@ def open_replay(body: ReplayCreate, queue: QueueDep, session: SessionDep) -> Ses
     """Reuse a live replay job of this episode, or enqueue one."""
     if session.get(Episode, body.episode_id) is None:
         raise HTTPException(
-            422, [{"loc": ["body", "episode_id"], "msg": "episode not found", "type": "value_error"}]
+            422,
+            [{"loc": ["body", "episode_id"], "msg": "episode not found", "type": "value_error"}],
         )
     for st in ("running", "queued"):
         for j in queue.list(state=st, kind="teleop_replay"):

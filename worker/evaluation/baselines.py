@@ -1,0 +1,107 @@
+"""Baseline policies behind the same `Policy` interface as a trained checkpoint.
+
+`ScriptedPolicy` checks the harness itself: at a trial's first prediction it reads the box start
+from the observation, runs the scripted demonstrator for that box and the trial seed in a
+private planning env (the demonstrator's pushes are closed-loop on physics, so its command
+stream cannot be planned without it), and then serves the recorded 10 Hz joint/gripper commands
+as chunks aligned like a policy's: row i of the chunk predicted at t_k is the command for
+t_{k-1+i} (the demo's action a_{k-1+i}, padded with its last/first command at the ends). If the
+harness executes windows and holds correctly, the trial replays the demonstration.
+
+Adapter note: `Demonstrator` only runs whole episodes, so this plans the whole episode up front
+rather than stepping the demonstrator one policy tick at a time.
+
+`HoldPolicy` keeps the initial posture with open grippers: the trivial lower bound (outcome IV)
+and a cheap policy for harness tests.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+
+from worker.evaluation.policies import Chunk, Obs
+
+
+def _box_xyth(pose7: np.ndarray) -> tuple[float, float, float]:
+    """(x, y, yaw) of a box pose (7,), yaw in (-pi/2, pi/2] (the box is half-turn symmetric)."""
+    x, y, _, qx, qy, qz, qw = (float(v) for v in pose7)
+    th = math.atan2(2 * (qw * qz + qx * qy), 1 - 2 * (qy * qy + qz * qz))
+    return x, y, math.remainder(th, math.pi)
+
+
+class ScriptedPolicy:
+    name = "scripted"
+    n_obs_steps = 2
+    n_action_steps = 8
+    horizon = 16
+    cameras: tuple = ()
+
+    def __init__(self, policy_hz: float = 10.0) -> None:
+        from worker.demos.expert import Demonstrator, ExpertConfig
+        from worker.sim.env import BimanualBoxEnv, EnvConfig
+
+        self.hz = policy_hz
+        self._demo = Demonstrator(
+            BimanualBoxEnv(EnvConfig(cameras=None, control_hz=policy_hz)),
+            ExpertConfig(policy_hz=policy_hz, images=False),
+        )
+        self._seed = 0
+        self._actions: np.ndarray | None = None
+        self.trial_info: dict = {}
+
+    def reset(self, seed: int) -> None:
+        self._seed = int(seed)
+        self._actions = None
+        self.trial_info = {}
+
+    def _plan(self, box_pose7: np.ndarray) -> np.ndarray:
+        from worker.sim.scene import BoxPose2D
+
+        box = BoxPose2D(*_box_xyth(box_pose7))
+        ep = self._demo.run(seed=self._seed, box=box)
+        self.trial_info = {
+            "plan_outcome": ep.outcome,
+            "plan_steps": int(len(ep.data["actions"])),
+            "pushed": bool(ep.attrs["pushed"]),
+        }
+        return np.asarray(ep.data["actions"], dtype=np.float64)
+
+    def predict(self, obs_history: Sequence[Obs]) -> Chunk:
+        last = obs_history[-1]
+        if "box_pose" not in last:
+            raise ValueError("the scripted baseline needs state observations (box_pose)")
+        if self._actions is None:
+            self._actions = self._plan(obs_history[0]["box_pose"])
+        t = float(last["t"])
+        k = round(t * self.hz)
+        first = k - (self.n_obs_steps - 1)
+        rows = np.clip(np.arange(first, first + self.horizon), 0, len(self._actions) - 1)
+        return Chunk(self._actions[rows].copy(), t)
+
+    def close(self) -> None:
+        self._demo.env.close()
+
+
+class HoldPolicy:
+    """Every knot is the first observed posture with both grippers open."""
+
+    name = "hold"
+    n_obs_steps = 2
+    n_action_steps = 8
+    horizon = 16
+    cameras: tuple = ()
+
+    def __init__(self) -> None:
+        self._q0: np.ndarray | None = None
+
+    def reset(self, seed: int) -> None:
+        self._q0 = None
+
+    def predict(self, obs_history: Sequence[Obs]) -> Chunk:
+        if self._q0 is None:
+            self._q0 = np.asarray(obs_history[0]["joints"], dtype=np.float64).copy()
+        row = np.concatenate([self._q0, np.zeros(2)])
+        return Chunk(np.tile(row, (self.horizon, 1)), float(obs_history[-1]["t"]))

@@ -1,0 +1,236 @@
+"""`evaluate`: the entry point the evaluation job calls.
+
+    summary = evaluate(policy_factory("checkpoint", path=ckpt), n_trials=200, seed=0,
+                       processes=2, out_dir=run_dir, on_progress=cb, should_cancel=f)
+    summary.to_dict()  # JSON: counts, rates, Wilson intervals, error table, histograms, trials
+
+Writes `out_dir/trials/trial_NNNNN.{npz,json}` (record.py) and `out_dir/summary.json`. With
+`resume=True`, trials already committed under `out_dir` by the same (seed, distribution) are
+loaded instead of re-run, so a retried job continues where the dead one stopped.
+`on_progress(done, total, message)` is called after each trial; if it raises (a job layer's
+cancellation), running trials are stopped and the exception propagates. `should_cancel()`
+returning True ends the run early with `status == "cancelled"` over the finished trials.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from worker.data.artifacts import write_atomic
+from worker.evaluation.constraint import error_stats, error_summary
+from worker.evaluation.outcomes import OUTCOMES, outcome_stats
+from worker.evaluation.parallel import TrialResult, run_trials
+from worker.evaluation.policies import Policy
+from worker.evaluation.record import load_meta, load_trial
+from worker.evaluation.rollout import FORMAT_VERSION, RolloutConfig
+
+ProgressFn = Callable[[int, int, str], None]
+
+
+@dataclass
+class RunSummary:
+    status: str  # "completed" | "cancelled"
+    n_trials: int
+    n_done: int
+    seed: int
+    processes: int
+    policy: str
+    outcomes: dict
+    errors: dict
+    error_table: dict
+    trials: list[dict]
+    timing: dict
+    artifacts: dict
+    restarts: int = 0
+    resumed: int = 0
+    config: dict = field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        return _jsonable(dataclasses.asdict(self))
+
+
+def _jsonable(x: Any) -> Any:
+    if isinstance(x, dict):
+        return {str(k): _jsonable(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, np.generic):
+        return x.item()
+    if isinstance(x, float) and not np.isfinite(x):
+        return None
+    return x
+
+
+def trial_row(meta: dict) -> dict:
+    """The per-trial line of the results table."""
+    v = meta["verdict"]
+    e = meta["errors"]
+    pick = ("n", "mean", "std", "q50", "max")
+    return {
+        "index": meta["index"],
+        "seed": meta["seed"],
+        "box_start": meta["box_start"],
+        "outcome": meta["outcome"],
+        "success": meta["success"],
+        "reason": v["reason"],
+        "t_lift": v["t_lift"],
+        "t_placed": v["t_placed"],
+        "t_contact_lost": v["t_contact_lost"],
+        "t_end": meta["t_end"],
+        "stop_reason": meta["stop_reason"],
+        "n_chunks": meta["n_chunks"],
+        "n_held_chunks": meta["n_held_chunks"],
+        "position_cm": {k: e["position_cm"][k] for k in pick},
+        "orientation_deg": {k: e["orientation_deg"][k] for k in pick},
+        "artifact": meta.get("artifact"),
+        "bytes": meta.get("bytes"),
+        "wall_s": meta["timing"]["wall_s"],
+        "infer_s": meta["timing"]["infer_s"],
+    }
+
+
+def summarize(
+    results: list[TrialResult], *, n_trials: int, seed: int, processes: int, policy: str,
+    status: str, wall_s: float, restarts: int = 0, resumed: int = 0, config: dict | None = None,
+    out_dir: Path | None = None,
+) -> RunSummary:  # fmt: skip
+    """Aggregate trial results (any order) into the run summary."""
+    results = sorted(results, key=lambda r: r.meta["index"])
+    metas = [r.meta for r in results]
+    pos = np.concatenate([r.pos_cm for r in results]) if results else np.zeros(0)
+    rot = np.concatenate([r.rot_deg for r in results]) if results else np.zeros(0)
+    errors = error_summary(pos, rot)
+    trial_means = {
+        "position_cm": error_stats([m["errors"]["position_cm"]["mean"] for m in metas
+                                    if m["errors"]["position_cm"]["mean"] is not None]),
+        "orientation_deg": error_stats([m["errors"]["orientation_deg"]["mean"] for m in metas
+                                        if m["errors"]["orientation_deg"]["mean"] is not None]),
+    }  # fmt: skip
+    errors["per_trial_means"] = trial_means
+    errors["n_predictions"] = int(sum(m["n_held_chunks"] for m in metas))
+    errors["n_knots"] = int(pos.size)
+    errors["by_outcome"] = {
+        o: {
+            "position_cm": error_stats(np.concatenate(
+                [r.pos_cm for r in results if r.meta["outcome"] == o] or [np.zeros(0)])),
+            "orientation_deg": error_stats(np.concatenate(
+                [r.rot_deg for r in results if r.meta["outcome"] == o] or [np.zeros(0)])),
+        }
+        for o in OUTCOMES
+    }  # fmt: skip
+    table = {
+        k: {"mean": errors[k]["mean"], "std": errors[k]["std"], "n_knots": errors[k]["n"]}
+        for k in ("position_cm", "orientation_deg")
+    }
+    infer = float(sum(m["timing"]["infer_s"] for m in metas))
+    trial_wall = float(sum(m["timing"]["wall_s"] for m in metas))
+    n_chunks = int(sum(m["n_chunks"] for m in metas))
+    nbytes = [int(m.get("bytes") or 0) for m in metas]
+    return RunSummary(
+        status=status,
+        n_trials=n_trials,
+        n_done=len(results),
+        seed=seed,
+        processes=processes,
+        policy=policy,
+        outcomes=outcome_stats(m["outcome"] for m in metas),
+        errors=errors,
+        error_table=table,
+        trials=[trial_row(m) for m in metas],
+        timing={
+            "wall_s": wall_s,
+            "trials_per_minute": 60.0 * (len(results) - resumed) / wall_s if wall_s > 0 else None,
+            "trial_wall_s": trial_wall,
+            "infer_s": infer,
+            "infer_share": infer / trial_wall if trial_wall > 0 else None,
+            "infer_per_chunk_s": infer / n_chunks if n_chunks else None,
+            "sim_s": float(sum(m["timing"]["sim_s"] for m in metas)),
+        },
+        artifacts={
+            "dir": str(out_dir) if out_dir is not None else None,
+            "bytes_total": int(sum(nbytes)),
+            "bytes_per_trial": float(np.mean(nbytes)) if nbytes else None,
+        },
+        restarts=restarts,
+        resumed=resumed,
+        config=config or {},
+    )
+
+
+def _progress_message(results: list[TrialResult], total: int) -> str:
+    counts = {o: 0 for o in OUTCOMES}
+    for r in results:
+        counts[r.meta["outcome"]] += 1
+    tail = ", ".join(f"{o}: {c}" for o, c in counts.items())
+    return f"{len(results)}/{total} trials ({tail})"
+
+
+def _resumable(out_dir: Path, i: int, seed: int, cfg: RolloutConfig) -> TrialResult | None:
+    meta = load_meta(out_dir, i)
+    if meta is None or meta.get("format_version") != FORMAT_VERSION:
+        return None
+    if meta.get("run_seed") != seed or meta.get("distribution") != cfg.distribution:
+        return None
+    rec = load_trial(out_dir, i)
+    return TrialResult.from_arrays(meta, rec.arrays)
+
+
+def evaluate(
+    policy_factory: Callable[[], Policy],
+    n_trials: int,
+    seed: int,
+    processes: int,
+    out_dir: str | Path,
+    *,
+    config: RolloutConfig | None = None,
+    on_progress: ProgressFn | None = None,
+    should_cancel: Callable[[], bool] | None = None,
+    resume: bool = True,
+    policy_label: str | None = None,
+    max_restarts: int = 3,
+) -> RunSummary:
+    """Evaluate a policy on `n_trials` trials of run `seed`; see the module docstring."""
+    if n_trials < 1:
+        raise ValueError("n_trials must be >= 1")
+    cfg = config or RolloutConfig()
+    out_dir = Path(out_dir)
+    (out_dir / "trials").mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    results: list[TrialResult] = []
+    if resume:
+        for i in range(n_trials):
+            r = _resumable(out_dir, i, seed, cfg)
+            if r is not None:
+                results.append(r)
+    resumed = len(results)
+    done_idx = {r.meta["index"] for r in results}
+    if on_progress is not None:
+        on_progress(len(results), n_trials, _progress_message(results, n_trials))
+
+    def on_result(r: TrialResult) -> None:
+        results.append(r)
+        if on_progress is not None:
+            on_progress(len(results), n_trials, _progress_message(results, n_trials))
+
+    run = run_trials(
+        policy_factory, [i for i in range(n_trials) if i not in done_idx], seed, cfg, out_dir,
+        processes, on_result, should_cancel, max_restarts,
+    )  # fmt: skip
+    label = policy_label or next((r.meta["policy"]["name"] for r in results), "unknown")
+    summary = summarize(
+        results, n_trials=n_trials, seed=seed, processes=processes, policy=label,
+        status="cancelled" if run.cancelled else "completed",
+        wall_s=time.perf_counter() - t0, restarts=run.restarts, resumed=resumed,
+        config=dataclasses.asdict(cfg), out_dir=out_dir,
+    )  # fmt: skip
+    text = json.dumps(summary.to_dict(), indent=1, allow_nan=False)
+    write_atomic(out_dir / "summary.json", text.encode())
+    return summary

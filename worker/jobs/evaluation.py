@@ -1,0 +1,134 @@
+"""`evaluate`: seeded rollouts of a checkpoint or the scripted baseline -> EvalRun + EvalTrials.
+
+Trial artifacts live in `<data>/evals/job_<id>/trials/`; a retried job (dead worker) resumes
+from the trials already committed there. The run summary keeps the study's numbers (counts,
+binary success, Wilson 95 % interval on the full-success count, constraint-error table and
+fixed-edge histograms) in the shape the pages read.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from sqlalchemy import delete, select
+
+from app.db import session_scope
+from app.job_params import EvaluateParams
+from app.models import EvalRun, EvalTrial, Policy
+from worker.context import JobCancelled, JobContext, JobInterrupted
+
+INTERVAL_NOTE = (
+    "Bars: share of trials per outcome. Whisker: two-sided 95% Wilson score interval (z = 1.96, "
+    "no continuity correction) on the proportion of full-success (I) trials."
+)
+
+
+def page_summary(s: dict[str, Any]) -> dict[str, Any]:
+    """RunSummary.to_dict() -> the fields the run page, comparison view and tables read."""
+    o, e = s["outcomes"], s["errors"]
+    return {
+        "status": s["status"],
+        "n": o["n"],
+        "counts": o["counts"],
+        "rates": o["rates"],
+        "binary_success_rate": o["binary_success"]["rate"],
+        "full_success_rate": o["full_success"]["rate"],
+        "wilson_full_success": o["full_success"]["wilson"],
+        "wilson_binary_success": o["binary_success"]["wilson"],
+        "interval_note": INTERVAL_NOTE,
+        "errors": {
+            "pos_cm": e["position_cm"],
+            "rot_deg": e["orientation_deg"],
+            "per_trial_means": e["per_trial_means"],
+            "by_outcome": e["by_outcome"],
+            "n_knots": e["n_knots"],
+            "n_predictions": e["n_predictions"],
+        },  # fmt: skip
+        "histograms": {
+            "pos_cm": e["histogram_position_cm"],
+            "rot_deg": e["histogram_orientation_deg"],
+        },  # fmt: skip
+        "timing": s["timing"],
+        "artifacts": {k: v for k, v in s["artifacts"].items() if k != "dir"},
+        "restarts": s["restarts"],
+        "resumed": s["resumed"],
+    }
+
+
+def _policy_factory(ctx: JobContext, params: EvaluateParams):  # noqa: ANN202
+    from worker.evaluation.policies import policy_factory
+
+    if params.baseline == "scripted":
+        return policy_factory("scripted"), "scripted"
+    with session_scope(ctx.sessions) as s:
+        policy = s.get(Policy, params.policy_id)
+        if policy is None or not policy.checkpoint_path:
+            raise ValueError(f"policy {params.policy_id} has no checkpoint yet")
+        path = ctx.data_dir / policy.checkpoint_path
+        label = f"policy {policy.id} ({policy.name})"
+    kwargs: dict[str, Any] = {"path": str(path)}
+    if params.num_inference_steps:
+        kwargs["num_inference_steps"] = params.num_inference_steps
+    return policy_factory("checkpoint", **kwargs), label
+
+
+def run_evaluate(ctx: JobContext, params: EvaluateParams) -> dict[str, Any]:
+    from worker.evaluation.evaluate import evaluate
+    from worker.evaluation.rollout import RolloutConfig
+
+    factory, label = _policy_factory(ctx, params)
+    rel = Path("evals") / f"job_{ctx.job_id:06d}"
+    out_dir = ctx.data_dir / rel
+    cfg = RolloutConfig(distribution=params.distribution, time_limit=params.max_duration_s)
+    summary = evaluate(
+        factory,
+        params.n_trials,
+        params.seed,
+        params.processes,
+        out_dir,
+        config=cfg,
+        on_progress=lambda done, total, msg: ctx.progress(done / total, msg),
+        should_cancel=lambda: ctx.cancelled.is_set() or ctx.stop_event.is_set(),
+        policy_label=label,
+    ).to_dict()
+    if summary["status"] == "cancelled":
+        if ctx.stop_event.is_set() and not ctx.cancelled.is_set():
+            raise JobInterrupted("worker shutting down; committed trials are kept")
+        raise JobCancelled("evaluation cancelled; committed trials are kept")
+    with session_scope(ctx.sessions) as s:
+        run = s.scalar(select(EvalRun).where(EvalRun.job_id == ctx.job_id))
+        if run is None:
+            run = EvalRun(job_id=ctx.job_id, n_trials=params.n_trials, seed=params.seed)
+            s.add(run)
+        run.policy_id = params.policy_id
+        run.baseline = params.baseline
+        run.params = {**params.model_dump(), "out_dir": str(rel), "policy": label}
+        run.summary = page_summary(summary)
+        s.flush()
+        s.execute(delete(EvalTrial).where(EvalTrial.run_id == run.id))
+        for t in summary["trials"]:
+            b = t["box_start"]
+            s.add(
+                EvalTrial(
+                    run_id=run.id,
+                    index=t["index"],
+                    seed=t["seed"],
+                    outcome=t["outcome"],
+                    box_pose=[b["x"], b["y"], b["theta"]] if isinstance(b, dict) else list(b),
+                    metrics={
+                        "pos_cm_mean": t["position_cm"]["mean"],
+                        "rot_deg_mean": t["orientation_deg"]["mean"],
+                        "n_knots": t["position_cm"]["n"],
+                        "reason": t["reason"],
+                        "t_lift": t["t_lift"],
+                        "t_placed": t["t_placed"],
+                        "t_end": t["t_end"],
+                        "n_chunks": t["n_chunks"],
+                    },  # fmt: skip
+                    artifact_path=str(rel / "trials" / t["artifact"]) if t["artifact"] else None,
+                )
+            )
+        run_id = run.id
+    o = summary["outcomes"]
+    return {"run_id": run_id, "counts": o["counts"], "binary_success": o["binary_success"]["rate"]}
