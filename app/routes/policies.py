@@ -86,7 +86,12 @@ def training_curves(policy_id: int, session: SessionDep, settings: SettingsDep) 
     job = session.get(Job, policy.job_id) if policy.job_id else None
     rd = run_dir(settings, policy)
     rows = read_metrics(rd / "metrics.jsonl") if rd else []
-    ckpts = sorted(p.name for p in rd.glob("step_*") if p.is_dir()) if rd and rd.exists() else []
+    root = rd / "checkpoints" if rd else None
+    ckpts = (
+        sorted(p.name for p in root.iterdir() if p.is_dir() and p.name[5:].isdigit())
+        if root and root.exists()
+        else []
+    )
     return TrainingCurves(
         policy_id=policy.id,
         job_state=job.state if job else None,

@@ -13,7 +13,7 @@ from fastapi.responses import HTMLResponse
 from pydantic import BaseModel, Field
 
 from app.deps import QueueDep, SessionDep
-from app.models import Episode, Job
+from app.models import Episode, EvalTrial, Job
 from app.schemas import JobPublic
 
 router = APIRouter(tags=["teleop"])
@@ -28,7 +28,10 @@ class SessionPublic(BaseModel):
 
 
 class ReplayCreate(BaseModel):
-    episode_id: int = Field(ge=1)
+    """Exactly one of episode_id and trial_id."""
+
+    episode_id: int | None = Field(default=None, ge=1)
+    trial_id: int | None = Field(default=None, ge=1)
 
 
 def session_public(job: Job) -> SessionPublic:
@@ -57,17 +60,20 @@ def get_session(job_id: int, session: SessionDep) -> SessionPublic:
 
 @router.post("/api/teleop/replays", response_model=SessionPublic, status_code=201)
 def open_replay(body: ReplayCreate, queue: QueueDep, session: SessionDep) -> SessionPublic:
-    """Reuse a live replay job of this episode, or enqueue one."""
-    if session.get(Episode, body.episode_id) is None:
-        raise HTTPException(
-            422,
-            [{"loc": ["body", "episode_id"], "msg": "episode not found", "type": "value_error"}],
-        )
+    """Reuse a live replay job of this episode / trial, or enqueue one."""
+    if (body.episode_id is None) == (body.trial_id is None):
+        raise HTTPException(422, [{"loc": ["body"], "msg": "give exactly one of episode_id and "
+                                   "trial_id", "type": "value_error"}])  # fmt: skip
+    field, model = ("episode_id", Episode) if body.episode_id else ("trial_id", EvalTrial)
+    value = getattr(body, field)
+    if session.get(model, value) is None:
+        detail = [{"loc": ["body", field], "msg": f"{field} not found", "type": "value_error"}]
+        raise HTTPException(422, detail)
     for st in ("running", "queued"):
         for j in queue.list(state=st, kind="teleop_replay"):
-            if j.params.get("episode_id") == body.episode_id and not j.cancel_requested:
+            if j.params.get(field) == value and not j.cancel_requested:
                 return session_public(j)
-    return session_public(queue.enqueue("teleop_replay", {"episode_id": body.episode_id}))
+    return session_public(queue.enqueue("teleop_replay", {field: value}))
 
 
 @router.get("/replay/episodes/{episode_id}", response_class=HTMLResponse, include_in_schema=False)
@@ -76,5 +82,15 @@ def replay_page(request: Request, episode_id: int, session: SessionDep) -> HTMLR
     if ep is None:
         raise HTTPException(404, f"episode {episode_id} not found")
     return request.app.state.templates.TemplateResponse(
-        request, "replay.html", {"ep": ep, "ds": ep.dataset, "page": "datasets"}
+        request, "replay.html", {"ep": ep, "ds": ep.dataset, "trial": None, "page": "datasets"}
+    )
+
+
+@router.get("/replay/trials/{trial_id}", response_class=HTMLResponse, include_in_schema=False)
+def trial_replay_page(request: Request, trial_id: int, session: SessionDep) -> HTMLResponse:
+    trial = session.get(EvalTrial, trial_id)
+    if trial is None:
+        raise HTTPException(404, f"trial {trial_id} not found")
+    return request.app.state.templates.TemplateResponse(
+        request, "replay.html", {"trial": trial, "page": "evaluation"}
     )

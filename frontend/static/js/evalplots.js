@@ -29,9 +29,9 @@ function successBars(el, runs) {
     return trace;
   });
   Plotly.newPlot(el, traces, {
-    barmode: "stack", height: 90 + 50 * runs.length, margin: { t: 10, r: 20, l: 160, b: 40 },
+    barmode: "stack", height: 120 + 50 * runs.length, margin: { t: 40, r: 20, l: 160, b: 50 },
     xaxis: { range: [0, 100], title: { text: "% of trials (Wilson 95% interval on full success)" } },
-    legend: { orientation: "h", y: -0.4 },
+    legend: { orientation: "h", y: 1.02, yanchor: "bottom", x: 0, traceorder: "normal" },
   }, { responsive: true });
 }
 

@@ -71,7 +71,8 @@ function teleopPage() {
   setInterval(poll, 1000);
 }
 
-function replayPage(episodeId) {
+function replayPage(target) {
+  // target: {episode_id: N} or {trial_id: N}
   const frame = document.getElementById("replay-frame");
   const stopBtn = document.getElementById("replay-stop");
   let jobId = null;
@@ -90,7 +91,7 @@ function replayPage(episodeId) {
     }
   }
 
-  api("POST", "/api/teleop/replays", { episode_id: episodeId })
+  api("POST", "/api/teleop/replays", target)
     .then((s) => { jobId = s.job.id; poll(); })
     .catch((err) => showNotice(err.message));
 
