@@ -19,8 +19,16 @@ from app.main import create_app
 
 
 def start_workers(n: int) -> list[subprocess.Popen]:
+    """Worker processes that also exit by themselves if this process dies (--parent-pid)."""
     env = dict(os.environ)
-    return [subprocess.Popen([sys.executable, "-m", "worker", "run"], env=env) for _ in range(n)]
+    cmd = [sys.executable, "-m", "worker", "run", "--parent-pid", str(os.getpid())]
+    return [subprocess.Popen(cmd, env=env) for _ in range(n)]
+
+
+def _exit_on_sigterm(signum: int, _frame: object) -> None:
+    # uvicorn restores the previous SIGTERM handler after its graceful shutdown and re-raises
+    # the signal: with this handler that becomes SystemExit, so `finally` stops the workers.
+    raise SystemExit(0)
 
 
 def stop_workers(procs: list[subprocess.Popen], timeout: float = 20.0) -> None:
@@ -54,6 +62,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"database at head: {settings.db_url}")
         return 0
 
+    signal.signal(signal.SIGTERM, _exit_on_sigterm)
     procs = start_workers(args.workers)
     print(
         f"Constraint Lab: http://{settings.host}:{settings.port}/  "

@@ -7,7 +7,17 @@ import logging
 import sys
 
 from app.config import Settings
-from app.db import upgrade_to_head
+from app.db import make_engine, upgrade_to_head
+
+
+def schema_present(url: str) -> bool:
+    from sqlalchemy import inspect
+
+    engine = make_engine(url)
+    try:
+        return "jobs" in inspect(engine).get_table_names()
+    finally:
+        engine.dispose()
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
@@ -17,7 +27,11 @@ def _cmd_run(args: argparse.Namespace) -> int:
     settings.ensure_dirs()
     if args.migrate:
         upgrade_to_head(settings.db_url)
-    worker = Worker(settings, worker_id=args.worker_id)
+    elif not schema_present(settings.db_url):
+        raise ValueError(
+            f"no schema in {settings.db_url}: run `python -m app migrate` or pass --migrate"
+        )
+    worker = Worker(settings, worker_id=args.worker_id, parent_pid=args.parent_pid)
     worker.install_signal_handlers()
     n = worker.run_forever(max_jobs=args.max_jobs, exit_when_idle=args.exit_when_idle)
     logging.getLogger("worker").info("worker %s handled %d jobs", worker.worker_id, n)
@@ -32,6 +46,9 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--max-jobs", type=int, default=None)
     run.add_argument("--exit-when-idle", action="store_true")
     run.add_argument("--migrate", action="store_true", help="upgrade the DB to head first")
+    run.add_argument(
+        "--parent-pid", type=int, default=None, help="exit (releasing the job) if it dies"
+    )
     run.set_defaults(func=_cmd_run)
     return parser
 

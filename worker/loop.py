@@ -28,8 +28,11 @@ def make_worker_id() -> str:
 
 
 class Worker:
-    def __init__(self, settings: Settings, worker_id: str | None = None) -> None:
+    def __init__(
+        self, settings: Settings, worker_id: str | None = None, parent_pid: int | None = None
+    ) -> None:
         self.settings = settings
+        self.parent_pid = parent_pid
         self.worker_id = worker_id or make_worker_id()
         self.engine = make_engine(settings.db_url)
         self.queue = JobQueue(
@@ -45,9 +48,14 @@ class Worker:
         signal.signal(signal.SIGTERM, _stop)
         signal.signal(signal.SIGINT, _stop)
 
+    def parent_alive(self) -> bool:
+        return self.parent_pid is None or os.getppid() == self.parent_pid
+
     def run_forever(self, max_jobs: int | None = None, exit_when_idle: bool = False) -> int:
         """Drain the queue until stopped; returns the number of jobs handled."""
         handled = 0
+        if self.parent_pid is not None:
+            threading.Thread(target=self._watch_parent, daemon=True).start()
         while not self.stop_event.is_set():
             job = self.queue.claim(self.worker_id, kinds=sorted(HANDLERS))
             if job is None:
@@ -92,6 +100,15 @@ class Worker:
                 self.queue.fail(job_id, self.worker_id, traceback.format_exc())
             except LeaseLost:
                 log.warning("worker %s: lost job %s while failing it", self.worker_id, job_id)
+
+    def _watch_parent(self) -> None:
+        """Orphaned (the app that started us died): stop like on SIGTERM."""
+        while not self.stop_event.wait(1.0):
+            if not self.parent_alive():
+                log.warning(
+                    "worker %s: parent %s is gone, stopping", self.worker_id, self.parent_pid
+                )
+                self.stop_event.set()
 
     def _keep_lease(self, ctx: JobContext, done: threading.Event) -> None:
         """Heartbeat every lease/3 s so a handler that is busy between progress() calls keeps

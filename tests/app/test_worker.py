@@ -76,3 +76,52 @@ def test_selftest_reports_versions_of_the_heavy_stack(queue, workers):
         assert versions[name], name
     assert final.result["checks"]["torch_matmul"] == [[2.0, 3.0], [6.0, 11.0]]
     assert final.result["checks"]["iiwa_joints"] == 7
+
+
+def test_serve_stops_its_workers_on_sigterm_and_orphans_exit(data_dir):
+    import subprocess
+    import sys
+    import time
+
+    import httpx
+
+    from tests.conftest import REPO, free_port, worker_env
+
+    port = free_port()
+    env = worker_env(data_dir, CLAB_PORT=str(port))
+    serve = subprocess.Popen(
+        [sys.executable, "-m", "app", "serve", "--workers", "2"], cwd=REPO, env=env,
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+    )  # fmt: skip
+
+    def up():
+        try:
+            return httpx.get(f"http://127.0.0.1:{port}/api/health", timeout=1).status_code == 200
+        except httpx.HTTPError:
+            return False
+
+    wait_until(up, timeout=60, what="app to serve")
+    out = subprocess.run(["pgrep", "-P", str(serve.pid)], capture_output=True, text=True)
+    children = [int(p) for p in out.stdout.split()]
+    assert len(children) == 2
+    serve.send_signal(signal.SIGTERM)
+    assert serve.wait(timeout=60) == 0
+
+    def gone(pid: int) -> bool:
+        try:
+            with open(f"/proc/{pid}/stat") as f:
+                return f.read().split()[2] == "Z"  # a zombie has exited
+        except FileNotFoundError:
+            return True
+
+    deadline = time.monotonic() + 30
+    while time.monotonic() < deadline and not all(gone(p) for p in children):
+        time.sleep(0.2)
+    assert all(gone(p) for p in children), "workers outlived `app serve`"
+
+
+def test_worker_exits_when_its_parent_dies(settings, workers):
+    import os
+
+    proc = workers.start("--parent-pid", str(os.getpid() + 10**6))  # a parent that is not ours
+    assert proc.wait(timeout=30) == 0

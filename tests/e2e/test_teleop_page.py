@@ -1,0 +1,69 @@
+"""Headless Chromium: start a teleop session from the Teleop page, see the viser view connect
+and its controls, toggle the lock in the viser GUI and see the status change, record an
+episode from the GUI, stop the session, then open that episode's replay from the dataset page."""
+
+from __future__ import annotations
+
+import re
+
+import pytest
+
+from tests.e2e.conftest import screenshot
+
+pytestmark = pytest.mark.e2e
+
+
+def test_teleop_session_lock_record_and_replay(system, browser_page):
+    page = browser_page
+    page.goto(f"{system.url}/teleop")
+    page.fill("#tel-idle", "300")
+    page.fill("#tel-dataset", "e2e-teleop")
+    page.click("#teleop-start")
+    page.wait_for_selector("#teleop-frame:not([hidden])", timeout=90_000)
+    view = page.frame_locator("#teleop-frame")
+    view.locator("canvas").first.wait_for(state="visible", timeout=60_000)
+    status = page.locator("#teleop-status")
+    # the viser client in the iframe counts as connected on the worker side
+    page.wait_for_function(
+        "() => /clients [1-9]/.test(document.querySelector('#teleop-status').textContent)",
+        timeout=60_000,
+    )
+    assert "unlocked" in status.inner_text()
+    for label in ("left elbow psi (deg)", "right elbow psi (deg)", "Transform lock",
+                  "Start recording", "Stop & save"):  # fmt: skip
+        view.get_by_text(label, exact=True).first.wait_for(state="visible", timeout=30_000)
+
+    view.get_by_text("Start recording", exact=True).click()
+    page.wait_for_function(
+        "() => /rec [1-9]/.test(document.querySelector('#teleop-status').textContent)",
+        timeout=30_000,
+    )
+    view.get_by_label("Transform lock").check()
+    page.wait_for_function(
+        "() => document.querySelector('#teleop-status').textContent.includes('locked (left')",
+        timeout=30_000,
+    )
+    view.get_by_text(re.compile(r"status:.*ok · locked")).wait_for(timeout=30_000)
+    page.wait_for_function(
+        "() => /rec ([2-9]\\d|1\\d)/.test(document.querySelector('#teleop-status').textContent)",
+        timeout=30_000,
+    )
+    view.get_by_text("Stop & save", exact=True).click()
+    view.get_by_text(re.compile(r"saved episode 0 \(\d+ steps\)")).wait_for(timeout=30_000)
+    screenshot(page, "teleop_page")
+
+    page.click("#teleop-stop")
+    page.wait_for_function(
+        "() => document.querySelector('#teleop-job').textContent === 'none'", timeout=30_000
+    )
+    page.goto(f"{system.url}/datasets")
+    page.click("#datasets-table a:has-text('e2e-teleop')")
+    page.wait_for_selector("#episodes-table tr[data-episode-id]", timeout=10_000)
+    page.click("#episodes-table a.replay-link")
+    page.wait_for_selector("#replay-frame:not([hidden])", timeout=90_000)
+    replay = page.frame_locator("#replay-frame")
+    replay.locator("canvas").first.wait_for(state="visible", timeout=60_000)
+    replay.get_by_text("Playing", exact=True).wait_for(timeout=30_000)
+    replay.get_by_text(re.compile(r"e2e-teleop · episode 0")).wait_for(timeout=30_000)
+    screenshot(page, "replay_page")
+    page.click("#replay-stop")

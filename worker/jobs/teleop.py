@@ -1,0 +1,252 @@
+"""`teleop_session` and `teleop_replay` jobs: a viser server bound to a live session or a replay.
+
+The server listens on 127.0.0.1 at the first free port of `settings.teleop_port_range`; the URL
+is the first word after "viser" in the job's progress message (and in its result), which is how
+the dashboard finds and embeds it. Stop = cancel the job; a session with no operator input for
+`idle_timeout_s` (a replay with no client connected for that long) ends by itself and frees
+its port. The control loop owns PyBullet; heartbeats and GUI refreshes run on a second thread
+so a slow DB write never stalls a control tick.
+"""
+
+from __future__ import annotations
+
+import logging
+import socket
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from sqlalchemy import select
+
+from app.db import session_scope
+from app.job_params import TeleopReplayParams, TeleopSessionParams
+from app.models import Dataset, Episode
+from worker.context import JobCancelled, JobContext, JobInterrupted
+
+log = logging.getLogger("worker.teleop")
+SCENE_HZ = 25.0  # scene mirror updates per second (the control loop runs at 100 Hz)
+
+
+def free_port(lo: int, hi: int, host: str = "127.0.0.1") -> int:
+    """First port in [lo, hi] that can be bound now."""
+    for port in range(lo, hi + 1):
+        with socket.socket() as s:
+            s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+            try:
+                s.bind((host, port))
+            except OSError:
+                continue
+            return port
+    raise RuntimeError(f"no free teleop port in {lo}..{hi} (CLAB_TELEOP_PORT_RANGE)")
+
+
+def start_viser(port_range: tuple[int, int]):  # noqa: ANN201
+    import viser
+
+    port = free_port(*port_range)
+    server = viser.ViserServer(host="127.0.0.1", port=port, verbose=False)
+    # W is z-up; look at the pick area from behind and above the arm bases
+    server.scene.set_up_direction("+z")
+    server.initial_camera.position = (0.0, -1.1, 1.2)
+    server.initial_camera.look_at = (0.0, 0.45, 0.15)
+    return server, f"http://127.0.0.1:{server.get_port()}/"
+
+
+def save_teleop_episode(ctx: JobContext, name: str, episode, thumbnail) -> tuple[int, int]:  # noqa: ANN001
+    """Append `episode` to the teleop dataset `name` (created if missing); (dataset id, index)."""
+    from worker.jobs.datasets import _open_store, commit_episode, finalize_stats
+
+    with session_scope(ctx.sessions) as s:
+        ds = s.scalar(select(Dataset).where(Dataset.name == name))
+        if ds is None:
+            ds = Dataset(name=name, kind="teleop", job_id=ctx.job_id or None, params={})
+            s.add(ds)
+            s.flush()
+            ds.store_path = str(Path("datasets") / f"teleop_{ds.id:06d}" / "store.zarr")
+        elif ds.kind != "teleop":
+            raise ValueError(f"dataset {name!r} is a {ds.kind} dataset, not teleop")
+        ds_id, path = ds.id, ctx.data_dir / ds.store_path
+    store = _open_store(path, {"kind": "teleop"})
+    idx = commit_episode(ctx, ds_id, store, episode.data, episode.stream, episode.attrs, thumbnail)
+    finalize_stats(ctx, ds_id, store, {})
+    return ds_id, idx
+
+
+class _Stopper:
+    """Stop flag shared by the loop and the housekeeping thread, with the reason."""
+
+    def __init__(self) -> None:
+        self.event = threading.Event()
+        self.reason = ""
+        self.error: BaseException | None = None
+
+    def stop(self, reason: str, error: BaseException | None = None) -> None:
+        if not self.event.is_set():
+            self.reason, self.error = reason, error
+            self.event.set()
+
+
+def _housekeeping(
+    ctx: JobContext, stopper: _Stopper, beat, period: float = 0.25
+) -> threading.Thread:  # noqa: ANN001
+    """Call beat() every `period` s (it reports progress and may ask to stop) until stopped."""
+
+    def loop() -> None:
+        while not stopper.event.wait(period):
+            try:
+                beat()
+            except (JobCancelled, JobInterrupted) as err:
+                stopper.stop("cancelled", err)
+            except Exception as err:  # noqa: BLE001 - end the job with the error
+                log.exception("teleop housekeeping failed")
+                stopper.stop("error", err)
+
+    t = threading.Thread(target=loop, name=f"teleop-{ctx.job_id}", daemon=True)
+    t.start()
+    return t
+
+
+def run_teleop_session(ctx: JobContext, params: TeleopSessionParams) -> dict[str, Any]:
+    from worker.sim.cameras import CameraConfig
+    from worker.sim.env import BimanualBoxEnv, EnvConfig
+    from worker.teleop.camera_feed import CameraFeed
+    from worker.teleop.scene_mirror import SceneMirror
+    from worker.teleop.session import TeleopSession
+    from worker.teleop.viser_ui import TeleopUI
+
+    cams = CameraConfig(width=params.image_size, height=params.image_size)
+    env = BimanualBoxEnv(EnvConfig(cameras=None))  # the panel's images come from a helper
+    env.reset(seed=params.seed, distribution=params.distribution)
+    session = TeleopSession(env)
+    server, url = start_viser(ctx.settings.teleop_port_range)
+    ctx.progress(0.0, f"viser {url} | starting", force=True)
+    feed = None
+    try:
+        s = env.scene
+        mirror = SceneMirror(s.client, server, [s.table, s.shelf, s.box, *s.arms])
+        if params.cameras and params.camera_hz > 0:
+            feed = CameraFeed(s, cams, params.camera_hz)
+
+        def save(ep, name: str) -> str:  # noqa: ANN001
+            thumb = feed.images.get("cam_front", (0, None))[1] if feed else None
+            ds_id, idx = save_teleop_episode(ctx, name, ep, thumb)
+            n = len(ep.data["actions"])
+            return f"saved episode {idx} ({n} steps) to dataset {name!r} (#{ds_id})"
+
+        ui = TeleopUI(server, session, save, params.dataset_name, feed.names if feed else ())
+        stopper = _Stopper()
+
+        def beat() -> None:
+            ui.refresh(feed.images if feed else None)
+            n = len(server.get_clients())
+            ctx.progress(0.0, f"viser {url} | {session.status().line()} | clients {n}")
+            if time.monotonic() - session.last_input > params.idle_timeout_s:
+                stopper.stop("idle timeout")
+
+        every = max(1, round(session.config.teleop_hz / SCENE_HZ))
+
+        def mirror_hook() -> None:
+            if session.stats.ticks % every == 0:
+                mirror.capture()
+
+        hooks = [mirror_hook] + ([feed.tick] if feed else [])
+        house = _housekeeping(ctx, stopper, beat)
+
+        def publish() -> None:
+            mirror.publish()
+            ui.follow()
+
+        publisher = _housekeeping(ctx, stopper, publish, 1.0 / SCENE_HZ)
+        session.run(stopper.event.is_set, hooks)
+        stopper.stop("loop ended")
+        house.join(timeout=10)
+        publisher.join(timeout=10)
+        if stopper.error is not None:
+            raise stopper.error
+        d = np.asarray(session.stats.durations)
+        return {
+            "url": url, "stopped": stopper.reason, "ticks": session.stats.ticks,
+            "late_ticks": session.stats.late, "resyncs": session.stats.resyncs,
+            "iteration_ms_p50": float(np.percentile(d, 50) * 1e3) if d.size else None,
+            "iteration_ms_p99": float(np.percentile(d, 99) * 1e3) if d.size else None,
+        }  # fmt: skip
+    finally:
+        if feed is not None:
+            feed.close()
+        server.stop()
+        env.close()
+
+
+def load_episode(ctx: JobContext, episode_id: int) -> tuple[dict, dict, str]:
+    """(data, attrs, title) of one stored episode, from its dataset's store."""
+    from worker.data.catalog import store_index, store_path
+    from worker.data.store import EpisodeStore
+
+    with session_scope(ctx.sessions) as s:
+        ep = s.get(Episode, episode_id)
+        if ep is None:
+            raise LookupError(f"episode {episode_id} not found")
+        path, i = store_path(ctx.data_dir, ep.dataset), store_index(ep)
+        title = f"{ep.dataset.name} · episode {ep.index}"
+    store = EpisodeStore.open(path, mode="r")
+    return store.episode(i), store.episode_attrs(i), title
+
+
+def load_trial(ctx: JobContext, trial_id: int) -> tuple[dict, dict, str]:
+    """(replay data, attrs, title) of one evaluation trial from its artifact (record.py)."""
+    import json
+
+    from app.models import EvalTrial
+    from worker.teleop.replay import trial_replay_data
+
+    with session_scope(ctx.sessions) as s:
+        trial = s.get(EvalTrial, trial_id)
+        if trial is None or not trial.artifact_path:
+            raise LookupError(f"trial {trial_id} not found or has no artifact")
+        rel, title = trial.artifact_path, f"evaluation #{trial.run_id} · trial {trial.index}"
+    root = ctx.data_dir.resolve()
+    npz = (root / rel).resolve()
+    if root not in npz.parents:
+        raise LookupError(f"trial {trial_id}: artifact path escapes the data dir")
+    with np.load(npz, allow_pickle=False) as z:
+        arrays = {k: z[k] for k in z.files}
+    meta_path = npz.with_suffix(".json")
+    meta = json.loads(meta_path.read_text()) if meta_path.exists() else {}
+    return trial_replay_data(arrays), {"outcome": {"outcome": meta.get("outcome")}}, title
+
+
+def run_teleop_replay(ctx: JobContext, params: TeleopReplayParams) -> dict[str, Any]:
+    from worker.teleop.replay import EpisodeReplay
+
+    if params.trial_id is not None:
+        data, attrs, title = load_trial(ctx, params.trial_id)
+    else:
+        data, attrs, title = load_episode(ctx, params.episode_id)
+    server, url = start_viser(ctx.settings.teleop_port_range)
+    ctx.progress(0.0, f"viser {url} | replay {title}", force=True)
+    replay = None
+    try:
+        replay = EpisodeReplay(server, data, attrs, title)
+        stopper = _Stopper()
+        last_client = [time.monotonic()]
+
+        def beat() -> None:
+            if server.get_clients():
+                last_client[0] = time.monotonic()
+            elif time.monotonic() - last_client[0] > params.idle_timeout_s:
+                stopper.stop("idle timeout")
+            ctx.progress(0.0, f"viser {url} | replay {title} | step {replay._shown}")
+
+        house = _housekeeping(ctx, stopper, beat)
+        replay.run(stopper.event.is_set)
+        house.join(timeout=10)
+        if stopper.error is not None:
+            raise stopper.error
+        return {"url": url, "stopped": stopper.reason, "episode_id": params.episode_id,
+                "trial_id": params.trial_id}  # fmt: skip
+    finally:
+        server.stop()
+        if replay is not None:
+            replay.close()

@@ -1,0 +1,193 @@
+"""The teleop GUI in a viser server, bound to a `TeleopSession` through its control API.
+
+Per arm: a transform gizmo for the gripper target (a sphere at its centre turns red while that
+arm is held), an elbow (SEW psi) slider and a gripper checkbox. Global: lock toggle with the
+control arm, status line (ok / held: reason), relative-transform error readout, box reset
+(distribution or typed pose), record start / stop & save (into a named teleop dataset) /
+discard, and the four camera images. While locked the subordinate's gizmo follows its
+commanded pose and its drag handles are disabled; its elbow slider still works.
+
+GUI callbacks run in viser's thread pool and only call the session's API; `refresh()` (called
+from the job's UI thread a few times a second) pushes the session state back to the widgets.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+import numpy as np
+
+from worker.demos.expert import Episode
+from worker.robot.geometry import matrix_to_quat_xyzw, quat_xyzw_to_matrix
+from worker.sim.scene import BoxPose2D
+from worker.teleop.session import ARM_NAMES, TeleopSession
+
+OK_RGB, HELD_RGB, FOLLOW_RGB = (40, 200, 80), (230, 40, 40), (150, 150, 150)
+SaveFn = Callable[[Episode, str], str]  # (episode, dataset name) -> message
+
+
+def wxyz_of(X: np.ndarray) -> tuple[float, float, float, float]:
+    x, y, z, w = matrix_to_quat_xyzw(np.asarray(X)[:3, :3])
+    return (float(w), float(x), float(y), float(z))
+
+
+def pose_of(wxyz, position) -> np.ndarray:  # noqa: ANN001
+    w, x, y, z = (float(v) for v in wxyz)
+    X = np.eye(4)
+    X[:3, :3] = quat_xyzw_to_matrix(
+        np.array([x, y, z, w]) / math.sqrt(w * w + x * x + y * y + z * z)
+    )
+    X[:3, 3] = np.asarray(position, dtype=float)
+    return X
+
+
+def parse_box_pose(text: str) -> BoxPose2D:
+    """'x, y, theta_deg' -> BoxPose2D (m, m, rad)."""
+    parts = [float(v) for v in text.replace(",", " ").split()]
+    if len(parts) != 3:
+        raise ValueError("box pose: type 'x, y, theta_deg'")
+    return BoxPose2D(parts[0], parts[1], math.radians(parts[2]))
+
+
+class TeleopUI:
+    def __init__(
+        self,
+        server,  # noqa: ANN001 - viser.ViserServer
+        session: TeleopSession,
+        save: SaveFn,
+        dataset_name: str = "teleop",
+        camera_names: tuple[str, ...] = (),
+    ) -> None:
+        self.server, self.session, self.save = server, session, save
+        gui, scene = server.gui, server.scene
+        self.gizmos, self.markers, self.sliders, self.grips = [], [], [], []
+        for a, name in enumerate(ARM_NAMES):
+            X = session.intent_pose(a)
+            g = scene.add_transform_controls(f"/target_{name}", scale=0.15, depth_test=False,
+                                             wxyz=wxyz_of(X), position=tuple(X[:3, 3]))  # fmt: skip
+            self.markers.append(scene.add_icosphere(f"/target_{name}/marker", radius=0.012,
+                                                    color=OK_RGB))  # fmt: skip
+            g.on_update(self._on_gizmo(a))
+            self.gizmos.append(g)
+        with gui.add_folder("Status"):
+            self.status = gui.add_markdown("**status:** starting")
+            self.error = gui.add_markdown("relative transform error: —")
+        with gui.add_folder("Lock"):
+            self.control = gui.add_dropdown("Control arm", ARM_NAMES, initial_value="left")
+            self.lock = gui.add_checkbox("Transform lock", False)
+            self.lock.on_update(self._on_lock)
+        for a, name in enumerate(ARM_NAMES):
+            with gui.add_folder(f"{name.capitalize()} arm"):
+                psi = session.elbow(a)
+                sl = gui.add_slider(f"{name} elbow psi (deg)", -180.0, 180.0, 0.5,
+                                    round(math.degrees(psi), 1))  # fmt: skip
+                sl.on_update(self._on_psi(a))
+                gr = gui.add_checkbox(f"{name} gripper closed", False)
+                gr.on_update(self._on_grip(a))
+                self.sliders.append(sl)
+                self.grips.append(gr)
+        with gui.add_folder("Box"):
+            self.dist = gui.add_dropdown("Distribution", ("train", "eval"), initial_value="train")
+            self.box_text = gui.add_text("Typed pose (x, y, deg)", "")
+            gui.add_button("Reset box").on_click(lambda _: self._reset_box())
+        with gui.add_folder("Record"):
+            self.dataset = gui.add_text("Dataset", dataset_name)
+            gui.add_button("Start recording").on_click(lambda _: self._record("start"))
+            gui.add_button("Stop & save").on_click(lambda _: self._record("save"))
+            gui.add_button("Discard").on_click(lambda _: self._record("discard"))
+            self.rec_msg = gui.add_markdown("not recording")
+        self.images = {}
+        if camera_names:
+            with gui.add_folder("Cameras"):
+                for n in camera_names:
+                    self.images[n] = gui.add_image(np.zeros((8, 8, 3), np.uint8), label=n)
+        self._image_version: dict[str, int] = {}
+        self._subordinate: int | None = None
+
+    # ------------------------------------------------------------------ callbacks
+    def _on_gizmo(self, arm: int):  # noqa: ANN202
+        def cb(event) -> None:  # noqa: ANN001
+            h = event.target
+            self.session.set_target(arm, pose_of(h.wxyz, h.position))
+
+        return cb
+
+    def _on_psi(self, arm: int):  # noqa: ANN202
+        def cb(event) -> None:  # noqa: ANN001
+            self.session.set_psi(arm, math.radians(float(event.target.value)))
+
+        return cb
+
+    def _on_grip(self, arm: int):  # noqa: ANN202
+        def cb(event) -> None:  # noqa: ANN001
+            self.session.set_grip(arm, 1.0 if event.target.value else 0.0)
+
+        return cb
+
+    def _on_lock(self, event) -> None:  # noqa: ANN001
+        self.session.set_lock(bool(event.target.value), ARM_NAMES.index(self.control.value))
+
+    def _reset_box(self) -> None:
+        try:
+            text = self.box_text.value.strip()
+            box = parse_box_pose(text) if text else None
+            b = self.session.reset_box(self.dist.value, box=box)
+            self.rec_msg.content = (
+                f"box at ({b.x:.3f}, {b.y:.3f}) m, {math.degrees(b.theta):.1f} deg"
+            )
+        except (ValueError, RuntimeError) as err:
+            self.rec_msg.content = f"**box reset refused:** {err}"
+
+    def _record(self, what: str) -> None:
+        s = self.session
+        try:
+            if what == "start":
+                s.record_start()
+                self.rec_msg.content = "recording"
+            elif what == "discard":
+                s.record_discard()
+                self.rec_msg.content = "discarded"
+            else:
+                ep = s.record_stop()
+                self.rec_msg.content = self.save(ep, self.dataset.value.strip() or "teleop")
+        except (ValueError, RuntimeError) as err:
+            self.rec_msg.content = f"**{what} failed:** {err}"
+
+    # ------------------------------------------------------------------ state -> widgets
+    def follow(self) -> None:
+        """While locked, move the subordinate's gizmo to its commanded pose (scene rate)."""
+        sub = self._subordinate
+        if sub is not None:
+            X = self.session.commanded_pose(sub)
+            self.gizmos[sub].position = tuple(X[:3, 3])
+            self.gizmos[sub].wxyz = wxyz_of(X)
+
+    def refresh(self, images: dict[str, tuple[int, np.ndarray]] | None = None) -> None:
+        s = self.session
+        st = s.status()
+        self.status.content = f"**status:** {st.text} · {'locked' if st.locked else 'unlocked'}"
+        self.error.content = (f"relative transform error: {st.lock_error[0] * 1e3:.6f} mm, "
+                              f"{math.degrees(st.lock_error[1]):.6f} deg")  # fmt: skip
+        if self.lock.value and not s.lock_requested:  # the session refused the lock
+            self.lock.value = False
+        sub = 1 - st.control_arm if st.locked else None
+        if sub != self._subordinate:  # lock changed: enable / disable the subordinate's gizmo
+            for a, g in enumerate(self.gizmos):
+                frozen = a == sub
+                g.disable_axes = g.disable_sliders = g.disable_rotations = frozen
+            self.control.disabled = st.locked
+            self._subordinate = sub
+            if sub is None:  # after unlock the old subordinate keeps its pose
+                for a, g in enumerate(self.gizmos):
+                    X = s.intent_pose(a)
+                    g.position, g.wxyz = tuple(X[:3, 3]), wxyz_of(X)
+        self.follow()
+        for a, m in enumerate(self.markers):
+            m.color = FOLLOW_RGB if a == sub else (OK_RGB if st.arms[a] == "ok" else HELD_RGB)
+        if st.recording:
+            self.rec_msg.content = f"recording: {st.samples} samples"
+        for name, (version, rgb) in (images or {}).items():
+            if name in self.images and self._image_version.get(name) != version:
+                self.images[name].image = rgb
+                self._image_version[name] = version
