@@ -164,9 +164,12 @@ class JobQueue:
             )
             return res.rowcount or 0
 
-    def claim(self, worker_id: str, kinds: list[str] | None = None) -> Job | None:
+    def claim(
+        self, worker_id: str, kinds: list[str] | None = None, job_id: int | None = None
+    ) -> Job | None:
         """Take the oldest claimable job (queued, or running with an expired lease and attempts
-        left) and lease it to `worker_id`. Returns None when there is nothing to do."""
+        left) and lease it to `worker_id`; `job_id` restricts the claim to that job (the CLI's
+        --inline runs). Returns None when there is nothing to do."""
         self.reap_expired()
         for _ in range(20):
             now = utcnow()
@@ -179,13 +182,15 @@ class JobQueue:
                 )
                 if kinds:
                     stmt = stmt.where(Job.kind.in_(kinds))
-                job_id = s.scalar(stmt)
-                if job_id is None:
+                if job_id is not None:
+                    stmt = stmt.where(Job.id == job_id)
+                found = s.scalar(stmt)
+                if found is None:
                     return None
                 res = s.execute(
                     update(Job)
                     .where(
-                        Job.id == job_id,
+                        Job.id == found,
                         self._claimable(now),
                         Job.attempts < Job.max_attempts,
                     )
@@ -201,7 +206,7 @@ class JobQueue:
                 )
                 if res.rowcount == 1:
                     s.flush()
-                    return s.get(Job, job_id)
+                    return s.get(Job, found)
             # someone else won the race for that row: try the next one
         return None
 

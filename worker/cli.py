@@ -8,6 +8,8 @@ import sys
 
 from app.config import Settings
 from app.db import make_engine, upgrade_to_head
+from worker.cli_analysis import add_analysis_commands
+from worker.cli_jobs import add_job_commands
 
 
 def schema_present(url: str) -> bool:
@@ -50,6 +52,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--parent-pid", type=int, default=None, help="exit (releasing the job) if it dies"
     )
     run.set_defaults(func=_cmd_run)
+    add_job_commands(sub)
+    add_analysis_commands(sub)
     return parser
 
 

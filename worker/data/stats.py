@@ -98,8 +98,12 @@ def episode_summary(data: dict[str, np.ndarray], attrs: dict[str, Any], hz: floa
         X = X_LR_batch(q[a:b])
         p, r = pose_error(np.broadcast_to(X[0], X.shape), X)
         pos[a:b], rot[a:b] = p * 100, np.degrees(r)
+    from worker.cli_analysis import episode_curvature
+
+    K = np.asarray(episode_curvature(q, lock)["K"])
     return {
         "t": (np.arange(T) / hz).round(4).tolist(),
+        "K": [float(f"{k:.5g}") for k in K],
         "joints": np.asarray(data["joints"]).round(5).tolist(),
         "pos_err_cm": pos.round(6).tolist(),
         "rot_err_deg": rot.round(6).tolist(),

@@ -29,13 +29,18 @@ async function plotEpisode(id) {
                 line: { color: "#d33b3b", width: 2 } });
   traces.push({ x: s.t, y: s.rot_err_deg, name: "rot err (deg)", mode: "lines", yaxis: "y2",
                 line: { color: "#e8812b", width: 2, dash: "dot" } });
+  if (s.K) {
+    traces.push({ x: s.t, y: s.K, name: "Kretschmann K", mode: "lines", yaxis: "y3",
+                  line: { color: "#6b4bd6", width: 1.5 } });
+  }
   const shapes = (s.lock_intervals || []).map(([a, b]) => ({ type: "rect", xref: "x", yref: "paper",
     x0: a, x1: b, y0: 0, y1: 1, fillcolor: "#2f6fdf", opacity: 0.08, line: { width: 0 } }));
   Plotly.newPlot("episode-plot", traces, {
     margin: { t: 10, r: 60, l: 50, b: 40 }, shapes,
     xaxis: { title: { text: "time (s)" }, anchor: "y2" },
-    yaxis: { title: { text: "joint angle (rad)" }, domain: [0.35, 1] },
-    yaxis2: { title: { text: "X_LR error vs lock" }, domain: [0, 0.28] },
+    yaxis: { title: { text: "joint angle (rad)" }, domain: [0.5, 1] },
+    yaxis2: { title: { text: "X_LR error" }, domain: [0, 0.2] },
+    yaxis3: { title: { text: "K (rad⁻⁴)" }, domain: [0.25, 0.45], type: "log" },
     legend: { orientation: "h" },
   }, { responsive: true });
   document.getElementById("plot-title").textContent = `${id}`;
