@@ -58,3 +58,25 @@ async function renderAnalysisPanel(runId) {
     } catch (err) { showNotice(`Could not analyse: ${err.message}`); }
   });
 }
+
+// Across policies: each coefficient as mean ± sample std and range (the study's summary).
+function curvatureTable(runs) {
+  const done = runs.filter((r) => r.summary.analysis);
+  const get = (a, err, coef) => a.correlation[err][coef].statistic;
+  const cols = [["pos_err", "pearson"], ["pos_err", "spearman"], ["rot_err", "pearson"], ["rot_err", "spearman"]];
+  document.querySelector("#curv-table tbody").innerHTML = done.map((r) => {
+    const a = r.summary.analysis;
+    return `<tr data-run-id="${r.id}"><td>${escapeHtml(runLabel(r))}</td>${cols.map(([e, c]) => `<td>${fmtNum(get(a, e, c))}</td>`).join("")}
+      <td>${fmtNum(a.divergence.K_mean.js, 4)}</td><td>${fmtNum(a.divergence.K_max.js, 4)}</td></tr>`;
+  }).join("");
+  if (done.length < 2) return;
+  const cell = (vals) => {
+    const v = vals.filter((x) => x !== null && x !== undefined);
+    if (!v.length) return "<td>—</td>";
+    const m = v.reduce((s, x) => s + x, 0) / v.length;
+    const sd = v.length > 1 ? Math.sqrt(v.reduce((s, x) => s + (x - m) ** 2, 0) / (v.length - 1)) : 0;
+    return `<td>${fmtNum(m)} ± ${fmtNum(sd)} (${fmtNum(Math.min(...v))} to ${fmtNum(Math.max(...v))})</td>`;
+  };
+  document.querySelector("#curv-table tfoot").innerHTML = `<tr class="summary-row"><th>mean ± std (range), ${done.length} policies</th>${cols.map(([e, c]) => cell(done.map((r) => get(r.summary.analysis, e, c)))).join("")}
+    ${cell(done.map((r) => r.summary.analysis.divergence.K_mean.js))}${cell(done.map((r) => r.summary.analysis.divergence.K_max.js))}</tr>`;
+}
