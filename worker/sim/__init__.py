@@ -1,0 +1,1 @@
+"""PyBullet task world: scene, gripper URDF, cameras, env, outcome classifier."""
