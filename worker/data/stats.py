@@ -27,6 +27,13 @@ def transport_mask(lock: np.ndarray) -> list[tuple[int, int]]:
     return [(int(a), int(b)) for a, b in zip(edges[::2], edges[1::2], strict=True)]
 
 
+def action_lock(lock: np.ndarray) -> np.ndarray:
+    """Action k is the command in force at t_{k+1}: it belongs to transport when the tick at
+    t_{k+1} is locked, so the policy-rate lock flags shift by one for actions."""
+    lock = np.asarray(lock, dtype=bool)
+    return np.append(lock[1:], False)
+
+
 def transport_errors(q14: np.ndarray, lock: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Per-sample (pos m, rot rad) errors of X_LR against its value at each interval's start,
     for samples inside lock intervals. q14: (T, 14); lock: (T,) bool."""
@@ -43,10 +50,11 @@ def transport_errors(q14: np.ndarray, lock: np.ndarray) -> tuple[np.ndarray, np.
 
 def episode_transport_error(data: dict[str, np.ndarray]) -> dict[str, dict[str, float] | None]:
     """Mean/max transport errors of one episode (cm, deg), commanded and measured."""
-    lock = data["teleop_lock"]
+    lock = np.asarray(data["teleop_lock"], dtype=bool)
     out: dict[str, dict[str, float] | None] = {}
     for name, key in (("commanded", "actions"), ("measured", "joints")):
-        pos, rot = transport_errors(np.asarray(data[key])[:, :14], lock)
+        mask = action_lock(lock) if key == "actions" else lock
+        pos, rot = transport_errors(np.asarray(data[key])[:, :14], mask)
         out[name] = (
             None
             if pos.size == 0
@@ -94,7 +102,7 @@ def episode_summary(data: dict[str, np.ndarray], attrs: dict[str, Any], hz: floa
     pos = np.zeros(T)
     rot = np.zeros(T)
     lock = np.asarray(data["teleop_lock"], dtype=bool)
-    for a, b in transport_mask(lock):
+    for a, b in transport_mask(action_lock(lock)):
         X = X_LR_batch(q[a:b])
         p, r = pose_error(np.broadcast_to(X[0], X.shape), X)
         pos[a:b], rot[a:b] = p * 100, np.degrees(r)
