@@ -97,3 +97,30 @@ def test_transport_error_grows_with_eta(source_episode):
     assert errs[0] < errs[1] < errs[2]
     # linear in eta: the ratio of errors follows the ratio of etas within sampling noise
     assert 3.0 < errs[2] / errs[0] < 7.0
+
+
+def test_perturb_dataset_job_eta_zero_copies_and_reports(settings, queue, workers):
+    from worker.data.store import EpisodeStore
+
+    gen = queue.enqueue("generate_demos", {"name": "src", "n_episodes": 1, "seed": 8})
+    assert workers.start("--exit-when-idle").wait(timeout=300) == 0
+    assert queue.get(gen.id).state == "succeeded"
+    src = queue.get(gen.id).result["dataset_id"]
+    p0 = queue.enqueue("perturb_dataset", {"source_dataset_id": src, "name": "p0", "eta": 0.0})
+    p1 = queue.enqueue(
+        "perturb_dataset",
+        {"source_dataset_id": src, "name": "p1", "eta": 0.001, "max_retries": 0},
+    )
+    assert workers.start("--exit-when-idle").wait(timeout=300) == 0
+    j0, j1 = queue.get(p0.id), queue.get(p1.id)
+    assert j0.state == "succeeded" and j1.state == "succeeded", (j0.error, j1.error)
+    # seed 8 is a full success of the (deterministic) demonstrator
+    assert queue.get(gen.id).result["stats"]["outcomes"] == {"I": 1}
+    a = EpisodeStore.open(settings.data_dir / "datasets/job_000001/store.zarr")
+    b = EpisodeStore.open(settings.data_dir / f"datasets/job_{p0.id:06d}/store.zarr")
+    assert b.n_episodes == 1 and b.episode_attrs(0)["source_episode"] == 0
+    for key in a.keys:
+        assert np.array_equal(a.episode(0)[key], b.episode(0)[key]), key
+    rep = j1.result["stats"]["perturbation"]
+    assert j1.result["episodes"] + len(rep["dropped"]) == 1
+    assert rep["regenerations"] == 1 and rep["skipped_unsuccessful_sources"] == []

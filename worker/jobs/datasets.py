@@ -228,17 +228,22 @@ def run_perturb_dataset(ctx: JobContext, params: PerturbDatasetParams) -> dict[s
     done = {store.episode_attrs(i).get("source_episode") for i in range(store.n_episodes)}
     first = src_store.episode(src_indices[0])
     env, images = _env_like(src_store.keys, first)
-    retried, dropped, attempts_total = 0, [], 0
+    retried, dropped, skipped, attempts_total = 0, [], [], 0
     n = len(src_indices)
     try:
         for j, si in enumerate(src_indices):
             if si in done:
                 continue
-            data = src_store.episode(si)
             attrs = src_store.episode_attrs(si)
+            if (attrs.get("outcome") or {}).get("outcome") != "I":
+                skipped.append(si)  # only successful demonstrations are perturbed
+                continue
+            data = src_store.episode(si)
             stream = artifacts.load_stream(src_store.path, si)
             kept = None
-            for attempt in range(params.max_retries + 1):
+            # eta = 0 replays the source exactly: a retry could only repeat it
+            retries = params.max_retries if params.eta > 0 else 0
+            for attempt in range(retries + 1):
                 attempts_total += 1
                 rng = np.random.default_rng([params.seed, si, attempt])
                 out = regenerate(
@@ -261,6 +266,7 @@ def run_perturb_dataset(ctx: JobContext, params: PerturbDatasetParams) -> dict[s
     finally:
         env.close()
     report = {"eta": params.eta, "retried": retried, "dropped": dropped,
+              "skipped_unsuccessful_sources": skipped,
               "regenerations": attempts_total}  # fmt: skip
     stats = finalize_stats(ctx, dataset_id, store, {"perturbation": report})
     return {"dataset_id": dataset_id, "episodes": store.n_episodes, "stats": stats}
