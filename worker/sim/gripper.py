@@ -39,9 +39,17 @@ FINGER_LINKS = (8, 9)  # (-y finger, +y finger)
 
 @dataclass(frozen=True)
 class GripperSpec:
-    """Physical parameters of the finger drive and pads (SCENE_NOTES: 9 N near the limit)."""
+    """Physical parameters of the finger drive and pads.
 
-    finger_force: float = 9.0  # N, max force of each finger's drive
+    16 N per finger (safety factor ~2 on the 2 kg box with mu 0.6): measured on 8 seeds each,
+    a relative-pose offset of 2 cm / 5 deg introduced mid-air still drops the box in 7/8
+    carries (clean: 0/8), while the slow Ornstein-Uhlenbeck drift of the study's perturbation
+    (eta = 0.0025: ~1 cm; eta = 0.005: ~2 cm mean) survives in 4/4 and 3/4 regenerations. At
+    SCENE_NOTES' 9 N (safety factor 1.1) any drift above ~0.5 cm dropped the box, so perturbed
+    datasets could not be regenerated at the study's noise levels.
+    """
+
+    finger_force: float = 16.0  # N, max force of each finger's drive
     finger_velocity: float = 0.1  # m/s, finger speed limit
     pad_friction: float = 1.0  # combined with the box's (product): 1.0 x 0.6
 
