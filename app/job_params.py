@@ -44,6 +44,9 @@ DatasetName = Annotated[
 ]
 
 
+GRIP_DOC = "finger force limit (N) of the simulated grippers (worker/sim/gripper.py)"
+
+
 class GenerateDemosParams(JobParams):
     """Scripted demonstrations from the task distribution into a new `scripted` dataset."""
 
@@ -56,6 +59,7 @@ class GenerateDemosParams(JobParams):
     image_size: int = Field(default=96, ge=16, le=512)
     obs_mode: Literal["state", "image"] = "state"
     processes: int = Field(default=1, ge=1, le=16)
+    grip_force_n: float = Field(default=9.0, ge=5.0, le=50.0, description=GRIP_DOC)
 
 
 class PerturbDatasetParams(JobParams):
@@ -136,6 +140,7 @@ class EvaluateParams(JobParams):
     distribution: Literal["eval", "train"] = "eval"
     max_duration_s: float = Field(default=40.0, gt=0, le=600)
     num_inference_steps: int | None = Field(default=None, ge=1, le=100)
+    grip_force_n: float = Field(default=9.0, ge=5.0, le=50.0, description=GRIP_DOC)
 
     @model_validator(mode="after")
     def _one_policy(self) -> EvaluateParams:

@@ -104,9 +104,10 @@ def add_job_commands(sub: argparse._SubParsersAction) -> None:
     gen.add_argument("--obs-mode", default="state")
     gen.add_argument("--image-size", type=int, default=96)
     gen.add_argument("--processes", type=int, default=1)
+    gen.add_argument("--grip-force", type=float, default=None, dest="grip_force_n")
     common(gen)
     gen.set_defaults(kind="generate_demos", keys=("name", "n_episodes", "seed", "distribution",
-                     "obs_mode", "image_size", "processes"))  # fmt: skip
+                     "obs_mode", "image_size", "processes", "grip_force_n"))  # fmt: skip
 
     per = ds.add_parser("perturb", help="Ornstein-Uhlenbeck perturbed copy of a dataset")
     per.add_argument("--source", type=int, required=True, dest="source_dataset_id")
@@ -136,9 +137,13 @@ def add_job_commands(sub: argparse._SubParsersAction) -> None:
     ev.add_argument("--seed", type=int, default=0)
     ev.add_argument("--processes", type=int, default=1)
     ev.add_argument("--time-limit", type=float, default=40.0, dest="max_duration_s")
+    ev.add_argument("--inference-steps", type=int, default=None, dest="num_inference_steps",
+                    help="DDIM steps (default: the checkpoint's)")  # fmt: skip
+    ev.add_argument("--grip-force", type=float, default=None, dest="grip_force_n")
     common(ev)
     ev.set_defaults(kind="evaluate", keys=("policy_id", "baseline", "n_trials", "seed",
-                    "processes", "max_duration_s"))  # fmt: skip
+                    "processes", "max_duration_s", "num_inference_steps",
+                    "grip_force_n"))  # fmt: skip
 
     an = sub.add_parser("analyze", help="curvature statistics of an evaluation run")
     an.add_argument("--run", type=int, required=True, dest="run_id")

@@ -124,3 +124,22 @@ def test_perturb_dataset_job_eta_zero_copies_and_reports(settings, queue, worker
     rep = j1.result["stats"]["perturbation"]
     assert j1.result["episodes"] + len(rep["dropped"]) == 1
     assert rep["regenerations"] == 1 and rep["skipped_unsuccessful_sources"] == []
+
+
+def test_perturbation_runs_in_the_source_datasets_world(settings, queue, workers):
+    """A dataset recorded with a firmer grip is perturbed with that grip: eta = 0 reproduces it."""
+    from worker.data.store import EpisodeStore
+
+    gen = queue.enqueue(
+        "generate_demos", {"name": "firm", "n_episodes": 1, "seed": 8, "grip_force_n": 16.0}
+    )
+    assert workers.start("--exit-when-idle").wait(timeout=300) == 0
+    src = queue.get(gen.id).result["dataset_id"]
+    p0 = queue.enqueue("perturb_dataset", {"source_dataset_id": src, "name": "f0", "eta": 0.0})
+    assert workers.start("--exit-when-idle").wait(timeout=300) == 0
+    assert queue.get(p0.id).state == "succeeded", queue.get(p0.id).error
+    a = EpisodeStore.open(settings.data_dir / f"datasets/job_{gen.id:06d}/store.zarr")
+    b = EpisodeStore.open(settings.data_dir / f"datasets/job_{p0.id:06d}/store.zarr")
+    assert b.n_episodes == 1
+    for key in ("joints", "box_pose", "actions"):
+        assert np.array_equal(a.episode(0)[key], b.episode(0)[key]), key

@@ -50,6 +50,7 @@ class RolloutConfig:
     time_limit: float = 30.0  # s of simulated time (demos take 12-14 s on the eval range)
     settle_s: float = 1.0
     control_hz: float = 10.0
+    finger_force: float | None = None  # N; None: GripperSpec's default
     hold_rule: HoldRule = field(default_factory=HoldRule)
     outcome: OutcomeConfig = field(default_factory=OutcomeConfig)
 
@@ -116,12 +117,19 @@ def make_env(policy: Policy, cfg: RolloutConfig):  # -> BimanualBoxEnv
     """State-mode env rendering exactly the cameras the policy consumes (none for state mode)."""
     from worker.sim.cameras import CameraConfig
     from worker.sim.env import BimanualBoxEnv, EnvConfig
+    from worker.sim.gripper import GripperSpec
+    from worker.sim.scene import SceneConfig
 
     cams = None
     if policy.cameras:
         (h, w) = {hw for _, hw in policy.cameras}.pop()
         cams = CameraConfig(width=w, height=h, names=tuple(n for n, _ in policy.cameras))
-    return BimanualBoxEnv(EnvConfig(cameras=cams, state=True, control_hz=cfg.control_hz))
+    scene = SceneConfig()
+    if cfg.finger_force is not None:
+        scene = SceneConfig(gripper=GripperSpec(finger_force=cfg.finger_force))
+    return BimanualBoxEnv(
+        EnvConfig(scene=scene, cameras=cams, state=True, control_hz=cfg.control_hz)
+    )
 
 
 def run_trial(

@@ -137,19 +137,27 @@ def finalize_stats(ctx: JobContext, dataset_id: int, store: EpisodeStore, extra:
 # ---- generate_demos --------------------------------------------------------------------------
 
 
-def _demo_worker_init(image_size: int, obs_mode: str) -> None:
+def _demo_worker_init(image_size: int, obs_mode: str, grip_force_n: float) -> None:
     import torch  # noqa: F401 - keep BLAS threads from fighting the sim
 
     global _DEMO  # the pool process's own env, reused across its episodes
-    _DEMO = _make_demonstrator(image_size, obs_mode)
+    _DEMO = _make_demonstrator(image_size, obs_mode, grip_force_n)
 
 
-def _make_demonstrator(image_size: int, obs_mode: str):  # noqa: ANN202
+def scene_config(grip_force_n: float):  # noqa: ANN201 - SceneConfig, imported lazily
+    from worker.sim.gripper import GripperSpec
+    from worker.sim.scene import SceneConfig
+
+    return SceneConfig(gripper=GripperSpec(finger_force=grip_force_n))
+
+
+def _make_demonstrator(image_size: int, obs_mode: str, grip_force_n: float):  # noqa: ANN202
     from worker.demos.expert import Demonstrator, ExpertConfig
     from worker.sim.cameras import CameraConfig
     from worker.sim.env import BimanualBoxEnv, EnvConfig
 
-    env = BimanualBoxEnv(EnvConfig(cameras=CameraConfig(width=image_size, height=image_size)))
+    cams = CameraConfig(width=image_size, height=image_size)
+    env = BimanualBoxEnv(EnvConfig(scene=scene_config(grip_force_n), cameras=cams))
     return Demonstrator(env, ExpertConfig(images=obs_mode == "image"))
 
 
@@ -166,7 +174,7 @@ def _run_demo_in_pool(args: tuple[int, str]) -> tuple[dict, dict, dict, np.ndarr
 def _episodes(params: GenerateDemosParams, seeds: list[int]) -> Iterator[tuple]:
     """Demonstrations in seed order, from this process or a pool of `processes`."""
     if params.processes == 1 or len(seeds) <= 1:
-        demo = _make_demonstrator(params.image_size, params.obs_mode)
+        demo = _make_demonstrator(params.image_size, params.obs_mode, params.grip_force_n)
         try:
             for seed in seeds:
                 yield _run_demo(demo, seed, params.distribution)
@@ -177,7 +185,9 @@ def _episodes(params: GenerateDemosParams, seeds: list[int]) -> Iterator[tuple]:
 
     ctx = mp.get_context("spawn")
     with ctx.Pool(
-        params.processes, _demo_worker_init, (params.image_size, params.obs_mode)
+        params.processes,
+        _demo_worker_init,
+        (params.image_size, params.obs_mode, params.grip_force_n),
     ) as pool:
         yield from pool.imap(_run_demo_in_pool, [(s, params.distribution) for s in seeds])
 
@@ -200,16 +210,26 @@ def run_generate_demos(ctx: JobContext, params: GenerateDemosParams) -> dict[str
 # ---- perturb_dataset -------------------------------------------------------------------------
 
 
-def _env_like(source_keys: list[str], sample: dict[str, np.ndarray]):  # noqa: ANN202
-    """An env rendering the same cameras at the same size as the source (none if it has none)."""
+def _env_like(source_keys: list[str], sample: dict[str, np.ndarray], grip_force_n: float):  # noqa: ANN202
+    """An env in the source's world (grip force) rendering the same cameras at the same size."""
     from worker.sim.cameras import CameraConfig
     from worker.sim.env import BimanualBoxEnv, EnvConfig
 
+    scene = scene_config(grip_force_n)
     cams = [k for k in source_keys if k.startswith("cam_")]
     if not cams:
-        return BimanualBoxEnv(EnvConfig(cameras=CameraConfig())), False
+        return BimanualBoxEnv(EnvConfig(scene=scene, cameras=CameraConfig())), False
     h, w = sample[cams[0]].shape[1:3]
-    return BimanualBoxEnv(EnvConfig(cameras=CameraConfig(width=w, height=h))), True
+    return BimanualBoxEnv(EnvConfig(scene=scene, cameras=CameraConfig(width=w, height=h))), True
+
+
+def world_grip_force(s, ds: Dataset) -> float:  # noqa: ANN001
+    """The grip force a dataset's episodes were recorded with (subsets: their parent's)."""
+    while ds is not None:
+        if "grip_force_n" in ds.params:
+            return float(ds.params["grip_force_n"])
+        ds = s.get(Dataset, ds.parent_id) if ds.parent_id else None
+    return GenerateDemosParams().model_fields["grip_force_n"].default
 
 
 def run_perturb_dataset(ctx: JobContext, params: PerturbDatasetParams) -> dict[str, Any]:
@@ -219,15 +239,15 @@ def run_perturb_dataset(ctx: JobContext, params: PerturbDatasetParams) -> dict[s
     with session_scope(ctx.sessions) as s:
         src_ds, src_view, src_rows = open_dataset(s, ctx.data_dir, params.source_dataset_id)
         src_indices = [store_index(e) for e in src_rows]
+        grip = world_grip_force(s, src_ds)
     src_store = src_view.parent
-    dataset_id, path = _dataset_for_job(
-        ctx, params.name, "perturbed", params.model_dump(), parent_id=src_ds.id
-    )
+    meta = {**params.model_dump(), "grip_force_n": grip}
+    dataset_id, path = _dataset_for_job(ctx, params.name, "perturbed", meta, parent_id=src_ds.id)
     store = _open_store(path, {"kind": "perturbed", "params": params.model_dump()})
     _reconcile(ctx, dataset_id, store)
     done = {store.episode_attrs(i).get("source_episode") for i in range(store.n_episodes)}
     first = src_store.episode(src_indices[0])
-    env, images = _env_like(src_store.keys, first)
+    env, images = _env_like(src_store.keys, first, grip)
     retried, dropped, skipped, attempts_total = 0, [], [], 0
     n = len(src_indices)
     try:

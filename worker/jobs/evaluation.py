@@ -80,7 +80,11 @@ def run_evaluate(ctx: JobContext, params: EvaluateParams) -> dict[str, Any]:
     factory, label = _policy_factory(ctx, params)
     rel = Path("evals") / f"job_{ctx.job_id:06d}"
     out_dir = ctx.data_dir / rel
-    cfg = RolloutConfig(distribution=params.distribution, time_limit=params.max_duration_s)
+    cfg = RolloutConfig(
+        distribution=params.distribution,
+        time_limit=params.max_duration_s,
+        finger_force=params.grip_force_n,
+    )
     summary = evaluate(
         factory,
         params.n_trials,

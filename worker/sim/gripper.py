@@ -41,15 +41,14 @@ FINGER_LINKS = (8, 9)  # (-y finger, +y finger)
 class GripperSpec:
     """Physical parameters of the finger drive and pads.
 
-    16 N per finger (safety factor ~2 on the 2 kg box with mu 0.6): measured on 8 seeds each,
-    a relative-pose offset of 2 cm / 5 deg introduced mid-air still drops the box in 7/8
-    carries (clean: 0/8), while the slow Ornstein-Uhlenbeck drift of the study's perturbation
-    (eta = 0.0025: ~1 cm; eta = 0.005: ~2 cm mean) survives in 4/4 and 3/4 regenerations. At
-    SCENE_NOTES' 9 N (safety factor 1.1) any drift above ~0.5 cm dropped the box, so perturbed
-    datasets could not be regenerated at the study's noise levels.
+    Default 9 N per finger (SCENE_NOTES: safety factor ~1.1 on the 2 kg box with mu 0.6): a
+    2 cm / 5 deg relative-pose offset drops the box in most carries, the study's premise. The
+    price: slow relative drift above ~0.5 cm drops it too, so the study's perturbation levels
+    (eta 0.0025 / 0.005, 1-2 cm drift) cannot be regenerated. At 16 N they can (50/50 and 47/50
+    kept, Table I within 10-30 % of the study's), but then a 2 cm / 5 deg offset no longer drops
+    the box (0/20). Datasets and evaluations record the force they ran with (`grip_force_n`).
     """
-
-    finger_force: float = 16.0  # N, max force of each finger's drive
+    finger_force: float = 9.0  # N, max force of each finger's drive
     finger_velocity: float = 0.1  # m/s, finger speed limit
     pad_friction: float = 1.0  # combined with the box's (product): 1.0 x 0.6
 

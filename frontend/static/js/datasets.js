@@ -22,7 +22,7 @@ document.getElementById("generate-form").addEventListener("submit", (ev) => {
   launch("generate_demos", {
     name: val("gen-name"), n_episodes: num("gen-n"), seed: num("gen-seed"),
     distribution: val("gen-dist"), obs_mode: val("gen-mode"), image_size: num("gen-size"),
-    processes: num("gen-procs"),
+    processes: num("gen-procs"), grip_force_n: num("gen-grip"),
   });
 });
 
