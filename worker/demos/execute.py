@@ -62,6 +62,23 @@ class Recorder:
         for k, v in o.items():
             self.obs.setdefault(k, []).append(v)
 
+    def lock_error_attrs(self) -> dict:
+        """Episode attributes of the lock errors: commanded (FK of the joint commands) and
+        measured in simulation at the policy rate, both against the latched X_LR."""
+        cmd = np.asarray(self.cmd_lock_err) if self.cmd_lock_err else np.zeros((1, 2))
+        meas = np.asarray(self.meas_lock_err) if self.meas_lock_err else np.zeros((1, 2))
+        return {
+            "ik_failures": self.ik_failures,
+            "lock_holds": self.lock_holds,
+            "cmd_lock_error_max": {"pos": float(cmd[:, 0].max()), "rot": float(cmd[:, 1].max())},
+            "meas_lock_error": {
+                "pos_max": float(meas[:, 0].max()),
+                "rot_max": float(meas[:, 1].max()),
+                "pos_mean": float(meas[:, 0].mean()),
+                "rot_mean": float(meas[:, 1].mean()),
+            },
+        }
+
 
 class Executor:
     """Stateful: the commanded q14 and lock carry over from one stream (phase) to the next."""

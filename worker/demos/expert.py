@@ -164,8 +164,6 @@ class Demonstrator:
         for k in ("p_WG", "quat_WG", "psi", "lock", "control_arm", "grip"):
             data[f"teleop_{k}"] = st[k][idx]
         verdict = env.verdict()
-        cmd = np.asarray(rec.cmd_lock_err) if rec.cmd_lock_err else np.zeros((1, 2))
-        meas = np.asarray(rec.meas_lock_err) if rec.meas_lock_err else np.zeros((1, 2))
         ctrl = stream.control_arm[stream.lock]
         attrs = {
             "seed": int(seed),
@@ -180,15 +178,7 @@ class Demonstrator:
             "policy_hz": cfg.policy_hz,
             "teleop_hz": cfg.plan.teleop_hz,
             "duration": float(env.time),
-            "ik_failures": rec.ik_failures,
-            "lock_holds": rec.lock_holds,
             "failures_by_phase": dict(rec.failures_by_phase),
-            "cmd_lock_error_max": {"pos": float(cmd[:, 0].max()), "rot": float(cmd[:, 1].max())},
-            "meas_lock_error": {
-                "pos_max": float(meas[:, 0].max()),
-                "rot_max": float(meas[:, 1].max()),
-                "pos_mean": float(meas[:, 0].mean()),
-                "rot_mean": float(meas[:, 1].mean()),
-            },  # fmt: skip
+            **rec.lock_error_attrs(),
         }
         return Episode(data, st, attrs)

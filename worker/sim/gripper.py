@@ -48,6 +48,7 @@ class GripperSpec:
     kept, Table I within 10-30 % of the study's), but then a 2 cm / 5 deg offset no longer drops
     the box (0/20). Datasets and evaluations record the force they ran with (`grip_force_n`).
     """
+
     finger_force: float = 9.0  # N, max force of each finger's drive
     finger_velocity: float = 0.1  # m/s, finger speed limit
     pad_friction: float = 1.0  # combined with the box's (product): 1.0 x 0.6

@@ -131,8 +131,6 @@ class EpisodeRecorder:
         verdict["t_contact_lost"] = [
             None if t is None else t - self.sim_t0 for t in verdict["t_contact_lost"]
         ]
-        cmd = np.asarray(rec.cmd_lock_err) if rec.cmd_lock_err else np.zeros((1, 2))
-        meas = np.asarray(rec.meas_lock_err) if rec.meas_lock_err else np.zeros((1, 2))
         ctrl = st["control_arm"][st["lock"]]
         x, y, _, qx, qy, qz, qw = self.box_start
         theta = math.atan2(2 * (qw * qz + qx * qy), 1 - 2 * (qy * qy + qz * qz))
@@ -147,14 +145,6 @@ class EpisodeRecorder:
             "policy_hz": self.policy_hz,
             "teleop_hz": self.teleop_hz,
             "duration": float(env.time - self.t0),
-            "ik_failures": rec.ik_failures,
-            "lock_holds": rec.lock_holds,
-            "cmd_lock_error_max": {"pos": float(cmd[:, 0].max()), "rot": float(cmd[:, 1].max())},
-            "meas_lock_error": {
-                "pos_max": float(meas[:, 0].max()),
-                "rot_max": float(meas[:, 1].max()),
-                "pos_mean": float(meas[:, 0].mean()),
-                "rot_mean": float(meas[:, 1].mean()),
-            },  # fmt: skip
+            **rec.lock_error_attrs(),
             "source": "teleop",
         }
