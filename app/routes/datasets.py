@@ -16,6 +16,7 @@ from sqlalchemy import func, select
 from app.deps import SessionDep, SettingsDep
 from app.models import Dataset, Episode
 from app.schemas import DatasetDetail, DatasetPublic, EpisodeLabels, EpisodePublic, SubsetCreate
+from worker.data.stats import dataset_stats  # numpy only: no torch or pybullet in the app
 
 router = APIRouter(prefix="/api", tags=["datasets"])
 
@@ -53,6 +54,15 @@ def get_dataset(dataset_id: int, session: SessionDep) -> DatasetDetail:
     base = dataset_public(session, ds)
     episodes = [EpisodePublic.model_validate(e) for e in ds.episodes]
     return DatasetDetail(**base.model_dump(), episodes=episodes)
+
+
+def subset_stats(episodes: list[Episode]) -> dict:
+    """Counts, lengths and Table I errors of the chosen episodes (not the parent's)."""
+    return dataset_stats(
+        [e.length for e in episodes],
+        [e.outcome_manual or e.outcome_auto for e in episodes],
+        [(e.attrs or {}).get("transport_error") or {} for e in episodes],
+    )
 
 
 @router.post("/datasets/{dataset_id}/subset", response_model=DatasetPublic, status_code=201)
@@ -96,7 +106,11 @@ def create_subset(dataset_id: int, body: SubsetCreate, session: SessionDep) -> D
                 attrs={**ep.attrs, "parent_episode_id": ep.id, "store_index": store_index(ep)},
             )
         )
-    subset.stats = {**parent.stats, "episodes": len(chosen), "derived_from": parent.id}
+    subset.stats = {
+        **parent.stats,
+        **subset_stats(chosen),
+        "derived_from": parent.id,
+    }
     session.flush()
     return dataset_public(session, subset)
 

@@ -14,11 +14,26 @@ from app.models import Dataset, Episode
 def dataset_id(settings) -> int:
     engine = make_engine(settings.db_url)
     with session_scope(make_session_factory(engine)) as s:
-        ds = Dataset(name="demo", kind="scripted", store_path="datasets/1/store.zarr")
+        ds = Dataset(
+            name="demo",
+            kind="scripted",
+            store_path="datasets/1/store.zarr",
+            stats={"episodes": 6, "outcomes": {"I": 5, "III": 1}, "grip_note": "parent"},
+        )
         s.add(ds)
         s.flush()
         for i in range(6):
-            s.add(Episode(dataset_id=ds.id, index=i, length=100 + i, seed=i, outcome_auto="I"))
+            err = {"commanded": {"pos_cm_mean": float(i), "rot_deg_mean": 2.0 * i}}
+            s.add(
+                Episode(
+                    dataset_id=ds.id,
+                    index=i,
+                    length=100 + i,
+                    seed=i,
+                    outcome_auto="III" if i == 3 else "I",
+                    attrs={"transport_error": err},
+                )
+            )
         ds_id = ds.id
     engine.dispose()
     return ds_id
@@ -67,6 +82,13 @@ def test_subset_excludes_excluded_episodes_and_maps_store_rows(live_app, dataset
     assert sub["kind"] == "subset" and sub["parent_id"] == dataset_id
     assert [e["attrs"]["store_index"] for e in sub["episodes"]] == [0, 2, 3]
     assert [e["length"] for e in sub["episodes"]] == [100, 102, 103]
+    # the subset's stats describe its own episodes, not the parent's
+    stats = sub["stats"]
+    assert stats["episodes"] == 3 and stats["outcomes"] == {"I": 2, "III": 1}
+    assert stats["length_mean"] == pytest.approx(305 / 3)
+    assert stats["transport_pos_err_cm_mean"] == pytest.approx(5 / 3)
+    assert stats["transport_rot_err_deg_mean"] == pytest.approx(10 / 3)
+    assert stats["grip_note"] == "parent" and stats["derived_from"] == dataset_id
     rnd = httpx.post(
         f"{url}/api/datasets/{dataset_id}/subset",
         json={"name": "rand4", "n": 4, "mode": "random", "seed": 3},

@@ -39,6 +39,7 @@ def test_generate_small_dataset_store_db_and_artifacts_agree(settings, queue, wo
         data = store.episode(e.index)
         assert len(data["actions"]) == e.length and data["actions"].shape[1] == 16
         assert e.outcome_auto in {"I", "II", "III", "IV"} and e.seed is not None
+        assert e.include == (e.outcome_auto == "I")  # failed demos stay out of training
         stream = load_stream(store.path, e.index)
         assert stream["q_cmd"].shape[1] == 14 and len(stream["t"]) > e.length
         assert (episode_dir(store.path, e.index) / "thumbnail.png").stat().st_size > 100
@@ -73,3 +74,16 @@ def test_worker_killed_mid_generation_leaves_store_and_db_consistent(settings, q
     for key in store.keys:
         assert store.array(key).shape[0] == ends[-1]  # no rows of a torn episode remain
     assert ds.stats["resumed_at"] >= 1
+
+
+def test_failed_demonstrations_are_kept_but_excluded_from_training():
+    from worker.jobs.datasets import _episode_row
+
+    rows = {
+        o: _episode_row(1, 0, 10, {"outcome": {"outcome": o}} if o else {})
+        for o in ("I", "II", "III", "IV", None)
+    }
+    assert {o: r.include for o, r in rows.items()} == {
+        "I": True, "II": False, "III": False, "IV": False, None: True
+    }  # fmt: skip
+    assert rows["III"].outcome_auto == "III"  # kept, labelled, re-includable from the page

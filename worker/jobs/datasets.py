@@ -77,6 +77,9 @@ def _length(store: EpisodeStore, i: int) -> int:
 
 
 def _episode_row(dataset_id: int, index: int, length: int, attrs: dict[str, Any]) -> Episode:
+    """The DB row of a stored episode. A demonstration that failed (outcome other than I) is
+    kept for inspection but excluded from training views, as the study trains on successful
+    demonstrations only; relabelling it on the dataset page re-includes it."""
     outcome = (attrs.get("outcome") or {}).get("outcome")
     tags = ["push"] if attrs.get("pushed") else []
     if attrs.get("perturbation"):
@@ -93,6 +96,7 @@ def _episode_row(dataset_id: int, index: int, length: int, attrs: dict[str, Any]
         length=length,
         seed=attrs.get("seed"),
         outcome_auto=outcome,
+        include=outcome in (None, "I"),
         tags=tags,
         attrs={**keep, "store_index": index},
     )
