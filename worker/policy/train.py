@@ -110,6 +110,11 @@ def _episode_views(
     return train, val
 
 
+# Rotation blocks normalized with one shared scale (see normalize.py): box_pose is
+# position (3) + quaternion xyzw (4).
+SHARED_SCALE_BLOCKS: dict[str, tuple[tuple[int, int], ...]] = {"box_pose": ((3, 7),)}
+
+
 def fit_normalizer(source: EpisodeView, spec: ObsActionSpec) -> LinearNormalizer:
     """Min/max of actions and low-dim observations over the training episodes."""
     keys = [spec.action_key, *(k for k, _ in spec.lowdim)]
@@ -119,7 +124,7 @@ def fit_normalizer(source: EpisodeView, spec: ObsActionSpec) -> LinearNormalizer
         data[k] = np.concatenate(
             [arr[a:b] for a, b in (source.episode_range(i) for i in range(source.n_episodes))]
         )
-    return LinearNormalizer.fit(data)
+    return LinearNormalizer.fit(data, SHARED_SCALE_BLOCKS)
 
 
 def _model_part(cfg_dict: dict[str, Any]) -> dict[str, Any]:
