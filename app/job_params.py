@@ -140,7 +140,12 @@ class EvaluateParams(JobParams):
     distribution: Literal["eval", "train"] = "eval"
     max_duration_s: float = Field(default=40.0, gt=0, le=600)
     num_inference_steps: int | None = Field(default=None, ge=1, le=100)
-    grip_force_n: float = Field(default=9.0, ge=5.0, le=50.0, description=GRIP_DOC)
+    grip_force_n: float | None = Field(
+        default=None,
+        ge=5.0,
+        le=50.0,
+        description=GRIP_DOC + "; empty: the world the policy's training data was recorded in",
+    )
 
     @model_validator(mode="after")
     def _one_policy(self) -> EvaluateParams:

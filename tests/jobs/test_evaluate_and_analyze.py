@@ -23,8 +23,10 @@ def test_scripted_baseline_evaluation_then_curvature_analysis(settings, queue, w
         run = s.get(EvalRun, job.result["run_id"])
         summary, trials = run.summary, [(t.index, t.seed, t.outcome, t.metrics) for t in run.trials]
         out_dir = settings.data_dir / run.params["out_dir"]
+        grip = run.params["grip_force_n"]
     engine.dispose()
     assert summary["n"] == 2 and sum(summary["counts"].values()) == 2
+    assert grip == 9.0  # the baseline's world: the generation default
     assert summary["binary_success_rate"] == (summary["counts"]["I"] + summary["counts"]["II"]) / 2
     w = summary["wilson_full_success"]
     assert 0 <= w["low"] <= summary["full_success_rate"] <= w["high"] <= 1
@@ -40,3 +42,32 @@ def test_scripted_baseline_evaluation_then_curvature_analysis(settings, queue, w
     assert analysis["n_pairs"] == 16 * held  # every held knot got a curvature value
     assert np.all(np.asarray(analysis["scatter"]["K"]) > 0)
     assert -1 <= analysis["correlation"]["pos_err"]["pearson"]["statistic"] <= 1
+
+
+def test_policy_is_evaluated_in_its_training_world_unless_asked(settings):
+    """A policy trained on a subset of a 16 N dataset is evaluated at 16 N by default."""
+    from types import SimpleNamespace
+
+    from app.job_params import EvaluateParams
+    from app.models import Dataset, Policy
+    from worker.jobs.evaluation import evaluation_grip_force
+
+    engine = make_engine(settings.db_url)
+    sessions = make_session_factory(engine)
+    with session_scope(sessions) as s:
+        parent = Dataset(name="firm", kind="scripted", params={"grip_force_n": 16.0})
+        s.add(parent)
+        s.flush()
+        sub = Dataset(name="firm-10", kind="subset", parent_id=parent.id, params={"n": 10})
+        s.add(sub)
+        s.flush()
+        policy = Policy(name="p", dataset_id=sub.id, preset="smoke", config={})
+        s.add(policy)
+        s.flush()
+        policy_id = policy.id
+    ctx = SimpleNamespace(sessions=sessions)
+    assert evaluation_grip_force(ctx, EvaluateParams(policy_id=policy_id)) == 16.0
+    asked = EvaluateParams(policy_id=policy_id, grip_force_n=9.0)
+    assert evaluation_grip_force(ctx, asked) == 9.0
+    assert evaluation_grip_force(ctx, EvaluateParams(baseline="scripted")) == 9.0
+    engine.dispose()

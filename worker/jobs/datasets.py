@@ -227,13 +227,14 @@ def _env_like(source_keys: list[str], sample: dict[str, np.ndarray], grip_force_
     return BimanualBoxEnv(EnvConfig(scene=scene, cameras=CameraConfig(width=w, height=h))), True
 
 
-def world_grip_force(s, ds: Dataset) -> float:  # noqa: ANN001
-    """The grip force a dataset's episodes were recorded with (subsets: their parent's)."""
+def world_grip_force(s, ds: Dataset | None) -> float:  # noqa: ANN001
+    """The grip force a dataset's episodes were recorded with (subsets: their parent's;
+    None or no record: the generation default)."""
     while ds is not None:
         if "grip_force_n" in ds.params:
             return float(ds.params["grip_force_n"])
         ds = s.get(Dataset, ds.parent_id) if ds.parent_id else None
-    return GenerateDemosParams().model_fields["grip_force_n"].default
+    return GenerateDemosParams.model_fields["grip_force_n"].default
 
 
 def run_perturb_dataset(ctx: JobContext, params: PerturbDatasetParams) -> dict[str, Any]:

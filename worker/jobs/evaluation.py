@@ -15,8 +15,9 @@ from sqlalchemy import delete, select
 
 from app.db import session_scope
 from app.job_params import EvaluateParams
-from app.models import EvalRun, EvalTrial, Policy
+from app.models import Dataset, EvalRun, EvalTrial, Policy
 from worker.context import JobCancelled, JobContext, JobInterrupted
+from worker.jobs.datasets import world_grip_force
 
 INTERVAL_NOTE = (
     "Bars: share of trials per outcome. Whisker: two-sided 95% Wilson score interval (z = 1.96, "
@@ -73,17 +74,29 @@ def _policy_factory(ctx: JobContext, params: EvaluateParams):  # noqa: ANN202
     return policy_factory("checkpoint", **kwargs), label
 
 
+def evaluation_grip_force(ctx: JobContext, params: EvaluateParams) -> float:
+    """The requested grip force, else the world of the policy's training dataset (a policy
+    is evaluated in the world it learned in unless asked otherwise)."""
+    if params.grip_force_n is not None:
+        return params.grip_force_n
+    with session_scope(ctx.sessions) as s:
+        policy = s.get(Policy, params.policy_id) if params.policy_id else None
+        dataset = s.get(Dataset, policy.dataset_id) if policy and policy.dataset_id else None
+        return world_grip_force(s, dataset)  # no dataset: the generation default
+
+
 def run_evaluate(ctx: JobContext, params: EvaluateParams) -> dict[str, Any]:
     from worker.evaluation.evaluate import evaluate
     from worker.evaluation.rollout import RolloutConfig
 
     factory, label = _policy_factory(ctx, params)
+    grip_force_n = evaluation_grip_force(ctx, params)
     rel = Path("evals") / f"job_{ctx.job_id:06d}"
     out_dir = ctx.data_dir / rel
     cfg = RolloutConfig(
         distribution=params.distribution,
         time_limit=params.max_duration_s,
-        finger_force=params.grip_force_n,
+        finger_force=grip_force_n,
     )
     summary = evaluate(
         factory,
@@ -107,7 +120,12 @@ def run_evaluate(ctx: JobContext, params: EvaluateParams) -> dict[str, Any]:
             s.add(run)
         run.policy_id = params.policy_id
         run.baseline = params.baseline
-        run.params = {**params.model_dump(), "out_dir": str(rel), "policy": label}
+        run.params = {
+            **params.model_dump(),
+            "grip_force_n": grip_force_n,
+            "out_dir": str(rel),
+            "policy": label,
+        }
         run.summary = page_summary(summary)
         s.flush()
         s.execute(delete(EvalTrial).where(EvalTrial.run_id == run.id))

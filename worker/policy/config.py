@@ -6,8 +6,11 @@ Presets (figures from bench/bench_policy.py, 1 torch thread, dev machine at load
   second than three narrow ones, and beta1 0.95 plateaued ~8x higher in 1500 steps. For tests
   and pipeline checks; 1500 steps on 5 synthetic episodes reproduce their chunks (see tests).
 - `cpu`: state mode (joints, prev_grip, box_pose), U-Net 64/128/256 with a 64-wide step
-  embedding (4.26 M parameters), batch 64, 12k steps: ~0.28 s per step -> under ~1 h; DDIM-10
-  chunk ~50 ms (DDPM-100 ~0.46 s), inside the 0.8 s action horizon.
+  embedding (4.26 M parameters), batch 64, 16k steps at lr 1e-3 with AdamW betas (0.9, 0.999)
+  on one torch thread: ~0.2 s per step on this 2-core machine -> under ~1 h (a second thread
+  does not speed up this width; two runs side by side each keep ~0.2 s). Against lr 3e-4 with
+  betas (0.95, 0.999), validation loss was 0.016 vs 0.032 at 2k steps and 0.011 vs 0.014 at
+  4k. DDIM-10 chunk ~50 ms (DDPM-100 ~0.46 s), inside the 0.8 s action horizon.
 - `paper`: image mode (4 cameras, ResNet-18 GN + spatial softmax per camera, joints and
   prev_grip), Diffusion Policy's image U-Net 512/1024/2048 with a 128-wide step embedding
   (308 M parameters with encoders), batch 64, DDPM-100 training, DDIM-10 sampling. A GPU job:
@@ -171,7 +174,14 @@ def _cpu() -> PolicyConfig:
     return PolicyConfig(
         preset="cpu",
         unet=UnetConfig(down_dims=(64, 128, 256), step_embed_dim=64),
-        train=TrainConfig(batch_size=64, num_steps=12000, lr=3e-4, warmup_steps=500),
+        train=TrainConfig(
+            batch_size=64,
+            num_steps=16000,
+            lr=1e-3,
+            betas=(0.9, 0.999),
+            warmup_steps=500,
+            torch_threads=1,  # measured: a second thread adds nothing at this width
+        ),
     )
 
 
