@@ -167,7 +167,8 @@ def main() -> None:
         p = _policy(cfg)
         image = cfg.obs.mode == "image"
         row = []
-        for sampler, n in [("ddim", 10), ("ddim", 16), ("ddpm", 100)]:
+        # DDIM-25 is the cpu preset's default (10 steps leave enough noise to drop the box)
+        for sampler, n in [("ddim", 10), ("ddim", 16), ("ddim", 25), ("ddpm", 100)]:
             if image and n == 100 and not args.full:
                 enc, step = encode_and_step(p)
                 lat, how = enc + 100 * step, "*"

@@ -254,13 +254,7 @@ def comfortable_pose(
 def plan_stroke(
     b: StreamBuilder, stroke: PushStroke, rng: np.random.Generator, cfg: PlanConfig
 ) -> TeleopStream:
-    """Closed fingers beside the face, slide along the direction, back off, lift.
-
-    The fingers close on the way down to the stroke, not while travelling to it: the first
-    second of a push episode then differs from a pick only in where the arm goes, which a
-    policy reads from the box pose, instead of in a gripper ramp it must decide from the
-    first observation (measured: a policy trained on ramp-while-travelling demos closed its
-    grippers at t < 1 s in about half of the evaluation trials, none of which need a push)."""
+    """Closed fingers beside the face, slide along the direction, back off, lift."""
     ts = _u(rng, cfg.time_scale)
     a = stroke.arm
     p = b.p.copy()
@@ -275,9 +269,9 @@ def plan_stroke(
         base + np.linspace(-0.6, 0.6, 7), SewIK(),
     )  # fmt: skip
     p[a], yaw[a] = above, yaw_a
-    b.move(p, yaw, 1.6 * ts, f"push_{stroke.kind}_approach", psi1=psi)
+    b.move(p, yaw, 1.6 * ts, f"push_{stroke.kind}_approach", psi1=psi, grip1=np.ones(2))
     p[a] = start
-    b.move(p, yaw, 0.8 * ts, f"push_{stroke.kind}_descend", grip1=np.ones(2))
+    b.move(p, yaw, 0.8 * ts, f"push_{stroke.kind}_descend")
     travel = stroke.distance + 0.04
     p[a] = start + travel * stroke.direction
     b.move(p, yaw, max(0.6, travel / cfg.push_speed), f"push_{stroke.kind}")

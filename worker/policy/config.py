@@ -10,7 +10,11 @@ Presets (figures from bench/bench_policy.py, 1 torch thread, dev machine at load
   on one torch thread: ~0.2 s per step on this 2-core machine -> under ~1 h (a second thread
   does not speed up this width; two runs side by side each keep ~0.2 s). Against lr 3e-4 with
   betas (0.95, 0.999), validation loss was 0.016 vs 0.032 at 2k steps and 0.011 vs 0.014 at
-  4k. DDIM-10 chunk ~50 ms (DDPM-100 ~0.46 s), inside the 0.8 s action horizon.
+  4k. Samples with DDIM-25 (~0.1 s per chunk, inside the 0.8 s action horizon): the same
+  policy evaluated at DDIM-10 / 25 / 50 gave 28 / 64 / 66 % binary success on 50 trials at
+  16 N. Knot-point constraint error barely moves (0.81 / 0.76 / 0.75 cm); DDIM-10 knots are
+  rougher (mean knot-to-knot second difference 0.044 vs 0.039 rad while holding) and the box
+  slides down through the fingers during the carry more often.
 - `paper`: image mode (4 cameras, ResNet-18 GN + spatial softmax per camera, joints and
   prev_grip), Diffusion Policy's image U-Net 512/1024/2048 with a 128-wide step embedding
   (308 M parameters with encoders), batch 64, DDPM-100 training, DDIM-10 sampling. A GPU job:
@@ -174,6 +178,7 @@ def _cpu() -> PolicyConfig:
     return PolicyConfig(
         preset="cpu",
         unet=UnetConfig(down_dims=(64, 128, 256), step_embed_dim=64),
+        diffusion=DiffusionConfig(num_inference_steps=25),  # measured: 10 steps drop the box
         train=TrainConfig(
             batch_size=64,
             num_steps=16000,
