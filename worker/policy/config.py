@@ -7,8 +7,8 @@ Presets (figures from bench/bench_policy.py, 1 torch thread, dev machine at load
   and pipeline checks; 1500 steps on 5 synthetic episodes reproduce their chunks (see tests).
 - `cpu`: state mode (joints, prev_grip, box_pose), U-Net 64/128/256 with a 64-wide step
   embedding (4.26 M parameters), batch 64, 16k steps at lr 1e-3 with AdamW betas (0.9, 0.999)
-  on one torch thread: ~0.2 s per step on this 2-core machine -> under ~1 h (a second thread
-  does not speed up this width; two runs side by side each keep ~0.2 s). Against lr 3e-4 with
+  on one torch thread: 0.16 s per step alone, 0.19 s beside a second run -> 42-48 min (a
+  second thread does not speed up this width). Against lr 3e-4 with
   betas (0.95, 0.999), validation loss was 0.016 vs 0.032 at 2k steps and 0.011 vs 0.014 at
   4k. Samples with DDIM-25 (~0.1 s per chunk, inside the 0.8 s action horizon): the same
   policy evaluated at DDIM-10 / 25 / 50 gave 28 / 64 / 66 % binary success on 50 trials at
