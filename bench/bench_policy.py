@@ -131,10 +131,21 @@ def main() -> None:
         "cpu", {"unet.down_dims": [128, 256, 512], "unet.step_embed_dim": 256}
     )  # the reference width the issue quotes (~17 M, 0.27 s per batch-64 step)
     cpu = make_config("cpu")
+    cpu_image = make_config(
+        "cpu",
+        {
+            "obs": {
+                "mode": "image",
+                "lowdim_keys": ["joints", "prev_grip"],
+                "cameras": list(CAMERAS),
+            }
+        },
+    )  # the cpu U-Net behind the 4-camera encoders: where image mode fits a CPU
     paper = make_config("paper")
     configs = {
         "reference 128/256/512 (state)": ref,
         "cpu preset (state)": cpu,
+        "cpu U-Net, 4 cameras (image)": cpu_image,
         "paper preset (image)": paper,
     }
 
@@ -152,6 +163,7 @@ def main() -> None:
         ("reference 128/256/512 (state)", ref, 64, 3),
         ("cpu preset (state)", cpu, 64, 5),
         ("cpu preset (state)", cpu, 256, 3),
+        ("cpu U-Net, 4 cameras (image)", cpu_image, 64, 1),
         ("paper preset (image)", paper, 8, 1),
     ] + ([("paper preset (image)", paper, B, 1) for B in (64, 256)] if args.full else []):
         rate, dt = train_rate(cfg, B, steps)
