@@ -3,6 +3,7 @@ FROM python:3.11-slim
 WORKDIR /srv
 RUN apt-get update && apt-get install -y --no-install-recommends build-essential && rm -rf /var/lib/apt/lists/*
 COPY pyproject.toml README.md ./
+COPY control control
 COPY app app
 COPY worker worker
 COPY frontend frontend

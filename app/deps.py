@@ -8,8 +8,9 @@ from typing import Annotated
 from fastapi import Depends, Request
 from sqlalchemy.orm import Session
 
-from app.config import Settings
-from app.jobs import JobQueue
+from control.db import session_scope
+from control.queue import JobQueue
+from control.settings import Settings
 
 
 def get_settings(request: Request) -> Settings:
@@ -21,15 +22,8 @@ def get_queue(request: Request) -> JobQueue:
 
 
 def get_session(request: Request) -> Iterator[Session]:
-    session = request.app.state.sessions()
-    try:
+    with session_scope(request.app.state.sessions) as session:
         yield session
-        session.commit()
-    except BaseException:
-        session.rollback()
-        raise
-    finally:
-        session.close()
 
 
 SettingsDep = Annotated[Settings, Depends(get_settings)]

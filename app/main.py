@@ -9,11 +9,12 @@ from fastapi.responses import FileResponse
 from fastapi.staticfiles import StaticFiles
 from fastapi.templating import Jinja2Templates
 
-from app.config import Settings
-from app.db import make_engine, make_session_factory
-from app.jobs import JobQueue
 from app.routes import datasets, evals, health, jobs, pages, policies, teleop
 from app.security import TokenMiddleware
+from control.db import make_engine, make_session_factory
+from control.queue import JobQueue
+from control.settings import Settings
+from control.vocab import OUTCOME_NAMES, OUTCOMES
 
 FRONTEND = Path(__file__).resolve().parent.parent / "frontend"
 
@@ -36,7 +37,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.engine = engine
     app.state.sessions = sessions
     app.state.queue = JobQueue(sessions, settings.lease_seconds, settings.max_attempts)
-    app.state.templates = Jinja2Templates(directory=str(FRONTEND / "templates"))
+    templates = Jinja2Templates(directory=str(FRONTEND / "templates"))
+    templates.env.globals.update(OUTCOMES=OUTCOMES, OUTCOME_NAMES=OUTCOME_NAMES)
+    app.state.templates = templates
 
     app.add_middleware(TokenMiddleware)
     app.mount("/static", StaticFiles(directory=str(FRONTEND / "static")), name="static")

@@ -3,9 +3,14 @@
 from __future__ import annotations
 
 import datetime as dt
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any
 
 from pydantic import BaseModel, ConfigDict, Field
+
+from control.datasets import SubsetMode
+from control.results import DatasetStats
+from control.vocab import OutcomeLabel
+from control.world import WorldConfig
 
 
 class JobCreate(BaseModel):
@@ -25,6 +30,7 @@ class JobPublic(BaseModel):
     progress: float
     message: str
     result: dict[str, Any] | None
+    live: dict[str, Any] | None
     error: str | None
     attempts: int
     max_attempts: int
@@ -45,9 +51,6 @@ class Health(BaseModel):
     db: str
     queued: int
     running: int
-
-
-OUTCOMES = ("I", "II", "III", "IV")
 
 
 class EpisodePublic(BaseModel):
@@ -72,7 +75,7 @@ class EpisodeLabels(BaseModel):
 
     model_config = ConfigDict(extra="forbid")
 
-    outcome_manual: Literal["I", "II", "III", "IV"] | None = None
+    outcome_manual: OutcomeLabel | None = None
     include: bool | None = None
     tags: list[Annotated[str, Field(min_length=1, max_length=40)]] | None = Field(
         default=None, max_length=32
@@ -89,7 +92,8 @@ class DatasetPublic(BaseModel):
     parent_id: int | None
     job_id: int | None
     params: dict[str, Any]
-    stats: dict[str, Any]
+    stats: DatasetStats
+    world: WorldConfig | None
     created_at: dt.datetime
     n_episodes: int = 0
 
@@ -105,5 +109,5 @@ class SubsetCreate(BaseModel):
 
     name: str = Field(min_length=1, max_length=200, pattern=r"^[A-Za-z0-9][A-Za-z0-9_.\- ]*$")
     n: int = Field(ge=1)
-    mode: Literal["first", "random"] = "first"
+    mode: SubsetMode = "first"
     seed: int = Field(default=0, ge=0)

@@ -13,9 +13,9 @@ import sys
 
 import uvicorn
 
-from app.config import Settings
-from app.db import upgrade_to_head
 from app.main import create_app
+from control.db import upgrade_to_head
+from control.settings import Settings
 
 
 def start_workers(n: int) -> list[subprocess.Popen]:

@@ -21,9 +21,9 @@ import uvicorn
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
-from app.config import Settings  # noqa: E402
-from app.db import upgrade_to_head  # noqa: E402
 from app.main import create_app  # noqa: E402
+from control.db import upgrade_to_head  # noqa: E402
+from control.settings import Settings  # noqa: E402
 
 
 def percentile(xs: list[float], q: float) -> float:

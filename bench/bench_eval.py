@@ -24,11 +24,12 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import torch  # noqa: E402
 
+from control.policy_config import make_config  # noqa: E402
+from control.world import DEFAULT_WORLD, WORLDS  # noqa: E402
 from worker.evaluation.evaluate import evaluate  # noqa: E402
 from worker.evaluation.policies import CheckpointPolicy, policy_factory  # noqa: E402
-from worker.evaluation.rollout import RolloutConfig, make_env  # noqa: E402
+from worker.evaluation.rollout import RolloutConfig, policy_env  # noqa: E402
 from worker.policy.checkpoint import save_checkpoint  # noqa: E402
-from worker.policy.config import make_config  # noqa: E402
 from worker.policy.normalize import LinearNormalizer  # noqa: E402
 from worker.policy.policy import DiffusionPolicy, ObsActionSpec  # noqa: E402
 from worker.sim.scene import Q_HOME  # noqa: E402
@@ -55,7 +56,7 @@ def random_checkpoint(root: Path) -> Path:
 def per_chunk_baseline(ckpt: Path, n: int = 10) -> tuple[float, float]:
     """(median inference s, median physics s for one 8-knot window) in this process."""
     pol = CheckpointPolicy(ckpt)
-    env = make_env(pol, RolloutConfig())
+    env = policy_env(pol, WORLDS[DEFAULT_WORLD])
     obs = env.reset(seed=0, distribution="eval")
     obs["t"] = np.float64(0.0)
     pol.reset(0)

@@ -17,8 +17,8 @@ import numpy as np
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
-from app.config import Settings  # noqa: E402
-from app.db import upgrade_to_head  # noqa: E402
+from control.db import upgrade_to_head  # noqa: E402
+from control.settings import Settings  # noqa: E402
 from worker.data.store import EpisodeStore  # noqa: E402
 from worker.loop import Worker  # noqa: E402
 

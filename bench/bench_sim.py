@@ -19,8 +19,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import numpy as np  # noqa: E402
 import pybullet as p  # noqa: E402
 
+from control.vocab import CAMERA_NAMES  # noqa: E402
 from worker.demos.expert import Demonstrator, ExpertConfig  # noqa: E402
-from worker.sim.cameras import CAMERA_NAMES, CameraConfig, Cameras  # noqa: E402
+from worker.sim.cameras import CameraConfig, Cameras  # noqa: E402
 from worker.sim.env import BimanualBoxEnv, EnvConfig  # noqa: E402
 from worker.sim.scene import BoxPose2D, Scene, SceneConfig  # noqa: E402
 

@@ -22,10 +22,10 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from control.vocab import CAMERA_NAMES as CAMERAS  # noqa: E402
 from worker.data.sampler import PolicyWindowDataset, SequenceSampler, WindowSpec  # noqa: E402
 from worker.data.store import EpisodeStore  # noqa: E402
 from worker.data.synthetic import episode  # noqa: E402
-from worker.policy.config import CAMERAS  # noqa: E402
 
 STATE = ("joints", "prev_grip", "box_pose")
 

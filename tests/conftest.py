@@ -43,8 +43,8 @@ def data_dir(tmp_path: Path) -> Path:
 
 @pytest.fixture
 def settings(data_dir: Path):
-    from app.config import Settings
-    from app.db import upgrade_to_head
+    from control.db import upgrade_to_head
+    from control.settings import Settings
 
     s = Settings(data_dir=data_dir, lease_seconds=2.0, worker_poll_seconds=0.05)
     upgrade_to_head(s.db_url)
@@ -53,8 +53,8 @@ def settings(data_dir: Path):
 
 @pytest.fixture
 def queue(settings):
-    from app.db import make_engine, make_session_factory
-    from app.jobs import JobQueue
+    from control.db import make_engine, make_session_factory
+    from control.queue import JobQueue
 
     engine = make_engine(settings.db_url)
     yield JobQueue(make_session_factory(engine), settings.lease_seconds, settings.max_attempts)

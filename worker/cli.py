@@ -6,20 +6,10 @@ import argparse
 import logging
 import sys
 
-from app.config import Settings
-from app.db import make_engine, upgrade_to_head
+from control.db import schema_present, upgrade_to_head
+from control.settings import Settings
 from worker.cli_analysis import add_analysis_commands
 from worker.cli_jobs import add_job_commands
-
-
-def schema_present(url: str) -> bool:
-    from sqlalchemy import inspect
-
-    engine = make_engine(url)
-    try:
-        return "jobs" in inspect(engine).get_table_names()
-    finally:
-        engine.dispose()
 
 
 def _cmd_run(args: argparse.Namespace) -> int:

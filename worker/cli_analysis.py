@@ -8,28 +8,13 @@ import sys
 
 import numpy as np
 
-from app.config import Settings
-from app.db import make_engine, make_session_factory, session_scope
-
-
-def episode_curvature(q14: np.ndarray, lock: np.ndarray) -> dict:
-    """K of the level set of X_LR through each commanded configuration, and the constraint
-    error against X_LR at the first locked sample (the grasp); all samples of the episode."""
-    from worker.analysis.trajectory import curvature_along_trajectory
-
-    locked = np.flatnonzero(np.asarray(lock, dtype=bool))
-    q0 = q14[locked[0]] if locked.size else q14[0]
-    res = curvature_along_trajectory(q14, q0)
-    return {
-        "K": res.K.tolist(),
-        "singular": res.singular.tolist(),
-        "pos_err_cm": (res.pos_err * 100).tolist(),
-        "rot_err_deg": np.degrees(res.rot_err).tolist(),
-        "locked": np.asarray(lock, dtype=bool).tolist(),
-    }
+from control.db import make_engine, make_session_factory, session_scope
+from control.settings import Settings
+from control.vocab import ACTIONS, TELEOP_LOCK
 
 
 def _cmd_curvature(args: argparse.Namespace) -> int:
+    from worker.analysis.trajectory import episode_curvature
     from worker.data.catalog import DatasetUnavailable, open_dataset
 
     settings = Settings()
@@ -38,13 +23,13 @@ def _cmd_curvature(args: argparse.Namespace) -> int:
         with session_scope(make_session_factory(engine)) as s:
             _, view, rows = open_dataset(s, settings.data_dir, args.dataset, included_only=False)
             pos = [e.index for e in rows].index(args.episode)
-            data = view.episode(pos, keys=["actions", "teleop_lock"])
+            data = view.episode(pos, keys=[ACTIONS, TELEOP_LOCK])
     except (DatasetUnavailable, ValueError) as err:
         print(f"error: dataset {args.dataset} episode {args.episode}: {err}", file=sys.stderr)
         return 2
     finally:
         engine.dispose()
-    out = episode_curvature(np.asarray(data["actions"])[:, :14], data["teleop_lock"])
+    out = episode_curvature(np.asarray(data[ACTIONS])[:, :14], data[TELEOP_LOCK])
     out["t"] = (np.arange(len(out["K"])) / 10.0).tolist()
     text = json.dumps(out)
     if args.out:

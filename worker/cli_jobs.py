@@ -1,6 +1,8 @@
-"""CLI verbs that mirror the web forms: each builds the same job params, validated by the same
-schemas, and either queues the job (a running worker picks it up) or, with --inline, runs it
-in this process and prints its result."""
+"""CLI verbs that mirror the web forms, generated from the job schemas (control/job_kinds.py):
+every field of a kind with a `cli_verb` becomes an option with the schema's help, choices and
+default, so nothing is repeated here. A verb builds the same params, validated by the same
+schema, and either queues the job (a running worker picks it up) or, with --inline, runs it in
+this process and prints its result."""
 
 from __future__ import annotations
 
@@ -8,13 +10,17 @@ import argparse
 import json
 import sys
 import time
-from typing import Any
+import types
+import typing
+from typing import Any, Literal
 
 from pydantic import ValidationError
+from pydantic.fields import FieldInfo
 
-from app.config import Settings
-from app.db import make_engine, make_session_factory
-from app.jobs import InvalidReference, JobQueue, UnknownJobKind
+from control.db import make_engine, make_session_factory, schema_present
+from control.job_kinds import JOB_KINDS, JobParams
+from control.queue import InvalidReference, JobQueue, UnknownJobKind
+from control.settings import Settings
 
 
 def _queue(settings: Settings) -> JobQueue:
@@ -27,8 +33,6 @@ def _queue(settings: Settings) -> JobQueue:
 
 def submit(kind: str, params: dict[str, Any], inline: bool, wait: bool) -> int:
     """Queue (and optionally run or wait for) one job; returns a process exit code."""
-    from worker.cli import schema_present
-
     settings = Settings()
     settings.ensure_dirs()
     if not schema_present(settings.db_url):
@@ -73,13 +77,13 @@ def submit(kind: str, params: dict[str, Any], inline: bool, wait: bool) -> int:
     return 1
 
 
-def _overrides(pairs: list[str]) -> dict[str, Any]:
+def _key_values(pairs: list[str]) -> dict[str, Any]:
     """`key=value` pairs; values parsed as JSON when they parse (numbers, true, lists)."""
     out: dict[str, Any] = {}
     for pair in pairs:
         key, sep, raw = pair.partition("=")
         if not sep:
-            raise ValueError(f"--set expects key=value, got {pair!r}")
+            raise ValueError(f"expected key=value, got {pair!r}")
         try:
             out[key] = json.loads(raw)
         except json.JSONDecodeError:
@@ -87,77 +91,84 @@ def _overrides(pairs: list[str]) -> dict[str, Any]:
     return out
 
 
+def _scalar(annotation: Any) -> tuple[Any, list | None]:
+    """(argparse type, choices) of a field's annotation; None-able unions unwrap."""
+    origin = typing.get_origin(annotation)
+    if origin in (typing.Union, types.UnionType):
+        args = [a for a in typing.get_args(annotation) if a is not type(None)]
+        return _scalar(args[0]) if len(args) == 1 else (str, None)
+    if origin is Literal:
+        choices = list(typing.get_args(annotation))
+        return type(choices[0]), choices
+    if origin is typing.Annotated:
+        return _scalar(typing.get_args(annotation)[0])
+    return (annotation if annotation in (int, float, str) else str), None
+
+
+def _flags(name: str, info: FieldInfo) -> list[str]:
+    extra = info.json_schema_extra if isinstance(info.json_schema_extra, dict) else {}
+    long = "--" + name.replace("_", "-")
+    return [*extra.get("cli", []), long]
+
+
+def _help(info: FieldInfo) -> str:
+    text = info.description or ""
+    if not info.is_required() and info.default_factory is None and info.default not in (None, ""):
+        text = f"{text} (default: {info.default})".strip()
+    return text
+
+
+def add_params_options(p: argparse.ArgumentParser, schema: type[JobParams]) -> None:
+    """One option per schema field; dict fields take repeated KEY=VALUE pairs."""
+    for name, info in schema.model_fields.items():
+        flags = _flags(name, info)
+        if typing.get_origin(info.annotation) is dict or info.annotation is dict:
+            p.add_argument(*flags, action="append", default=None, metavar="KEY=VALUE",
+                           dest=name, help=info.description)  # fmt: skip
+            continue
+        if info.annotation is bool:
+            p.add_argument(*flags, action=argparse.BooleanOptionalAction, default=None,
+                           dest=name, help=_help(info))  # fmt: skip
+            continue
+        tp, choices = _scalar(info.annotation)
+        p.add_argument(*flags, type=tp, choices=choices, default=None, dest=name,
+                       required=info.is_required(), help=_help(info))  # fmt: skip
+
+
+def params_from_args(args: argparse.Namespace, schema: type[JobParams]) -> dict[str, Any]:
+    """The options the user gave (the schema supplies every default)."""
+    params: dict[str, Any] = {}
+    for name, info in schema.model_fields.items():
+        value = getattr(args, name, None)
+        if value is None:
+            continue
+        is_dict = typing.get_origin(info.annotation) is dict or info.annotation is dict
+        params[name] = _key_values(value) if is_dict else value
+    return params
+
+
 def add_job_commands(sub: argparse._SubParsersAction) -> None:
-    def common(p: argparse.ArgumentParser) -> None:
-        g = p.add_mutually_exclusive_group()
-        g.add_argument("--inline", action="store_true", help="run the job in this process")
-        g.add_argument("--wait", action="store_true", help="wait for a worker to finish it")
-
-    ds = sub.add_parser("datasets", help="generate or perturb datasets").add_subparsers(
-        dest="verb", required=True
-    )
-    gen = ds.add_parser("generate", help="scripted demonstrations (the Datasets form)")
-    gen.add_argument("--name", required=True)
-    gen.add_argument("--n", type=int, default=20, dest="n_episodes")
-    gen.add_argument("--seed", type=int, default=0)
-    gen.add_argument("--distribution", default="train")
-    gen.add_argument("--obs-mode", default="state")
-    gen.add_argument("--image-size", type=int, default=96)
-    gen.add_argument("--processes", type=int, default=1)
-    gen.add_argument("--grip-force", type=float, default=None, dest="grip_force_n")
-    common(gen)
-    gen.set_defaults(kind="generate_demos", keys=("name", "n_episodes", "seed", "distribution",
-                     "obs_mode", "image_size", "processes", "grip_force_n"))  # fmt: skip
-
-    per = ds.add_parser("perturb", help="Ornstein-Uhlenbeck perturbed copy of a dataset")
-    per.add_argument("--source", type=int, required=True, dest="source_dataset_id")
-    per.add_argument("--name", required=True)
-    per.add_argument("--eta", type=float, required=True)
-    per.add_argument("--seed", type=int, default=0)
-    per.add_argument("--arm", default="both")
-    per.add_argument("--max-retries", type=int, default=5)
-    common(per)
-    per.set_defaults(kind="perturb_dataset", keys=("source_dataset_id", "name", "eta", "seed",
-                     "arm", "max_retries"))  # fmt: skip
-
-    tr = sub.add_parser("train", help="train a Diffusion Policy (the Training form)")
-    tr.add_argument("--dataset", type=int, required=True, dest="dataset_id")
-    tr.add_argument("--preset", default="smoke")
-    tr.add_argument("--name", default="")
-    tr.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                    help="config override, e.g. --set train.num_steps=500")  # fmt: skip
-    common(tr)
-    tr.set_defaults(kind="train_policy", keys=("dataset_id", "preset", "name"))
-
-    ev = sub.add_parser("evaluate", help="evaluate a policy (the Evaluation form)")
-    who = ev.add_mutually_exclusive_group(required=True)
-    who.add_argument("--policy", type=int, dest="policy_id")
-    who.add_argument("--baseline", choices=["scripted"])
-    ev.add_argument("--trials", type=int, default=20, dest="n_trials")
-    ev.add_argument("--seed", type=int, default=0)
-    ev.add_argument("--processes", type=int, default=1)
-    ev.add_argument("--time-limit", type=float, default=40.0, dest="max_duration_s")
-    ev.add_argument("--inference-steps", type=int, default=None, dest="num_inference_steps",
-                    help="DDIM steps (default: the checkpoint's)")  # fmt: skip
-    ev.add_argument("--grip-force", type=float, default=None, dest="grip_force_n")
-    common(ev)
-    ev.set_defaults(kind="evaluate", keys=("policy_id", "baseline", "n_trials", "seed",
-                    "processes", "max_duration_s", "num_inference_steps",
-                    "grip_force_n"))  # fmt: skip
-
-    an = sub.add_parser("analyze", help="curvature statistics of an evaluation run")
-    an.add_argument("--run", type=int, required=True, dest="run_id")
-    an.add_argument("--n-perm", type=int, default=999)
-    an.add_argument("--n-boot", type=int, default=1000)
-    common(an)
-    an.set_defaults(kind="analyze_run", keys=("run_id", "n_perm", "n_boot"))
-
-    for p in (gen, per, tr, ev, an):
-        p.set_defaults(func=_cmd_submit)
+    """A verb per job kind with a `cli_verb`; two-word verbs share a group (`datasets …`)."""
+    groups: dict[str, argparse._SubParsersAction] = {}
+    for schema in JOB_KINDS.values():
+        if not schema.cli_verb:
+            continue
+        *group, verb = schema.cli_verb
+        parent = sub
+        if group:
+            if group[0] not in groups:
+                g = sub.add_parser(group[0], help=f"{group[0]} jobs")
+                groups[group[0]] = g.add_subparsers(dest="verb", required=True)
+            parent = groups[group[0]]
+        doc = " ".join((schema.__doc__ or "").split())
+        p = parent.add_parser(verb, help=doc.split(". ")[0], description=doc)
+        add_params_options(p, schema)
+        mode = p.add_mutually_exclusive_group()
+        mode.add_argument("--inline", action="store_true", help="run the job in this process")
+        mode.add_argument("--wait", action="store_true", help="wait for a worker to finish it")
+        p.set_defaults(func=_cmd_submit, schema=schema)
 
 
 def _cmd_submit(args: argparse.Namespace) -> int:
-    params = {k: getattr(args, k) for k in args.keys if getattr(args, k) is not None}
-    if args.kind == "train_policy":
-        params["overrides"] = _overrides(args.set)
-    return submit(args.kind, params, inline=args.inline, wait=args.wait)
+    params = params_from_args(args, args.schema)
+    return submit(args.schema.kind, params, inline=args.inline, wait=args.wait)

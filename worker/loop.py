@@ -14,10 +14,10 @@ import threading
 import traceback
 import uuid
 
-from app.config import Settings
-from app.db import make_engine, make_session_factory
-from app.jobs import JobQueue, LeaseLost
-from worker.context import JobCancelled, JobContext, JobInterrupted
+from control.db import make_engine, make_session_factory
+from control.queue import JobQueue, LeaseLost
+from control.settings import Settings
+from worker.jobs.context import JobCancelled, JobContext, JobInterrupted
 from worker.runner import HANDLERS, run_job
 
 log = logging.getLogger("worker")

@@ -1,4 +1,4 @@
-"""Job kind -> handler. Handlers are imported lazily so a worker only loads what it runs."""
+"""Job kind -> handler, imported lazily so a worker only loads what it runs."""
 
 from __future__ import annotations
 
@@ -6,12 +6,13 @@ import importlib
 from collections.abc import Callable
 from typing import Any
 
-from app.job_params import JOB_PARAMS
-from worker.context import JobContext
+from control.job_kinds import JOB_KINDS
+from worker.jobs.context import JobContext
 
 Handler = Callable[[JobContext, Any], dict]
 
-# kind -> "module:function"
+# kind (control/job_kinds.py) -> "module:function"; tests/test_layers.py checks both name the
+# same kinds, so a kind the API accepts always has a worker that claims it
 HANDLERS: dict[str, str] = {
     "noop": "worker.jobs.noop:run_noop",
     "selftest": "worker.jobs.selftest:run_selftest",
@@ -36,5 +37,5 @@ def resolve(kind: str) -> Handler:
 
 def run_job(ctx: JobContext, kind: str, params: dict[str, Any]) -> dict:
     """Re-validate params with the kind's schema and call its handler."""
-    schema = JOB_PARAMS[kind]
+    schema = JOB_KINDS[kind]
     return resolve(kind)(ctx, schema.model_validate(params))

@@ -6,7 +6,6 @@ parent's store is resolved by the worker), so the app creates it directly.
 
 from __future__ import annotations
 
-import random
 from pathlib import Path
 
 from fastapi import APIRouter, HTTPException
@@ -14,9 +13,10 @@ from fastapi.responses import FileResponse
 from sqlalchemy import func, select
 
 from app.deps import SessionDep, SettingsDep
-from app.models import Dataset, Episode
 from app.schemas import DatasetDetail, DatasetPublic, EpisodeLabels, EpisodePublic, SubsetCreate
-from worker.data.stats import dataset_stats  # numpy only: no torch or pybullet in the app
+from control.datasets import choose_subset, dataset_stats
+from control.models import Dataset, Episode
+from control.results import DatasetStats
 
 router = APIRouter(prefix="/api", tags=["datasets"])
 
@@ -56,7 +56,7 @@ def get_dataset(dataset_id: int, session: SessionDep) -> DatasetDetail:
     return DatasetDetail(**base.model_dump(), episodes=episodes)
 
 
-def subset_stats(episodes: list[Episode]) -> dict:
+def subset_stats(episodes: list[Episode]) -> DatasetStats:
     """Counts, lengths and Table I errors of the chosen episodes (not the parent's)."""
     return dataset_stats(
         [e.length for e in episodes],
@@ -78,17 +78,14 @@ def create_subset(dataset_id: int, body: SubsetCreate, session: SessionDep) -> D
             422,
             [{"loc": ["body", "n"], "msg": f"parent has only {len(kept)} included episodes"}],
         )
-    chosen = (
-        kept[: body.n] if body.mode == "first" else random.Random(body.seed).sample(kept, body.n)
-    )
-    if body.mode == "random":
-        chosen.sort(key=lambda e: e.index)
+    chosen = [kept[i] for i in choose_subset(range(len(kept)), body.n, body.mode, body.seed)]
     subset = Dataset(
         name=body.name,
         kind="subset",
         parent_id=parent.id,
         store_path=parent.store_path,
         params={"mode": body.mode, "n": body.n, "seed": body.seed},
+        world=parent.world,
     )
     session.add(subset)
     session.flush()
@@ -106,11 +103,8 @@ def create_subset(dataset_id: int, body: SubsetCreate, session: SessionDep) -> D
                 attrs={**ep.attrs, "parent_episode_id": ep.id, "store_index": store_index(ep)},
             )
         )
-    subset.stats = {
-        **parent.stats,
-        **subset_stats(chosen),
-        "derived_from": parent.id,
-    }
+    stats = subset_stats(chosen).model_copy(update={"derived_from": parent.id})
+    subset.stats = stats.model_dump(mode="json")
     session.flush()
     return dataset_public(session, subset)
 

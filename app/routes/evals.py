@@ -10,7 +10,9 @@ from pydantic import BaseModel, ConfigDict
 from sqlalchemy import select
 
 from app.deps import SessionDep
-from app.models import EvalRun, EvalTrial
+from control.models import EvalRun, EvalTrial
+from control.results import RunSummary
+from control.world import WorldConfig
 
 router = APIRouter(prefix="/api/evals", tags=["evaluation"])
 
@@ -38,7 +40,8 @@ class EvalRunPublic(BaseModel):
     n_trials: int
     seed: int
     params: dict[str, Any]
-    summary: dict[str, Any]
+    summary: RunSummary
+    world: WorldConfig | None
     created_at: dt.datetime
 
 

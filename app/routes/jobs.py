@@ -6,8 +6,8 @@ from fastapi import APIRouter, HTTPException, Query
 from pydantic import ValidationError
 
 from app.deps import QueueDep
-from app.jobs import InvalidReference, JobNotFound, UnknownJobKind, format_validation_error
 from app.schemas import JobCreate, JobList, JobPublic
+from control.queue import InvalidReference, JobNotFound, UnknownJobKind, format_validation_error
 
 router = APIRouter(prefix="/api/jobs", tags=["jobs"])
 STATE_PATTERN = "^(queued|running|succeeded|failed|cancelled)$"

@@ -1,22 +1,46 @@
-"""Server-rendered dashboard pages (Jinja2). Data beyond the first paint comes from /api."""
+"""Server-rendered dashboard pages (Jinja2). Data beyond the first paint comes from /api;
+numbers the pages show are computed here or in control, never in the browser."""
 
 from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
 
 from fastapi import APIRouter, Form, HTTPException, Request
 from fastapi.responses import HTMLResponse, RedirectResponse, Response
 from sqlalchemy import func, select
 
 from app.deps import SessionDep, SettingsDep
-from app.job_params import JOB_PARAMS
-from app.models import Dataset, Episode, EvalRun, Job, Policy, Study
+from app.routes.evals import parse_ids
 from app.security import TOKEN_COOKIE, token_ok
+from control.comparison import summarize_across_policies
+from control.job_kinds import JOB_KINDS
+from control.models import Dataset, Episode, EvalRun, Job, Policy, Study
+from control.world import WORLDS, WorldConfig
 
 router = APIRouter(include_in_schema=False)
 
 
+@dataclass(frozen=True)
+class WorldView:
+    """A row's stored world as pages show it: one label line and the full config."""
+
+    label: str
+    config: str  # indented JSON; "" when the row has no world
+
+
+def world_view(stored: dict[str, Any] | None) -> WorldView:
+    """Rows recorded before worlds were stored have none: "unknown"."""
+    if not stored:
+        return WorldView("unknown", "")
+    world = WorldConfig.model_validate(stored)
+    return WorldView(world.label(), world.model_dump_json(indent=2))
+
+
 def render(request: Request, template: str, **context: object) -> HTMLResponse:
+    """`template` with `context`; every page may offer the named worlds in its forms."""
     templates = request.app.state.templates
-    return templates.TemplateResponse(request, template, context)
+    return templates.TemplateResponse(request, template, {"named_worlds": WORLDS, **context})
 
 
 @router.get("/", response_class=HTMLResponse)
@@ -33,7 +57,7 @@ def dashboard(request: Request, session: SessionDep) -> HTMLResponse:
 
 @router.get("/jobs", response_class=HTMLResponse)
 def jobs_page(request: Request) -> HTMLResponse:
-    kinds = sorted(JOB_PARAMS)
+    kinds = sorted(JOB_KINDS)
     return render(request, "jobs.html", kinds=kinds, page="jobs")
 
 
@@ -45,7 +69,10 @@ def datasets_page(request: Request, session: SessionDep) -> HTMLResponse:
             select(Episode.dataset_id, func.count(Episode.id)).group_by(Episode.dataset_id)
         ).all()
     )
-    return render(request, "datasets.html", datasets=rows, counts=counts, page="datasets")
+    worlds = {d.id: world_view(d.world) for d in rows}
+    return render(
+        request, "datasets.html", datasets=rows, counts=counts, worlds=worlds, page="datasets"
+    )
 
 
 @router.get("/datasets/{dataset_id}", response_class=HTMLResponse)
@@ -53,14 +80,24 @@ def dataset_page(request: Request, dataset_id: int, session: SessionDep) -> HTML
     ds = session.get(Dataset, dataset_id)
     if ds is None:
         raise HTTPException(404, f"dataset {dataset_id} not found")
-    return render(request, "dataset_detail.html", ds=ds, episodes=ds.episodes, page="datasets")
+    return render(
+        request,
+        "dataset_detail.html",
+        ds=ds,
+        episodes=ds.episodes,
+        world=world_view(ds.world),
+        page="datasets",
+    )
 
 
 @router.get("/training", response_class=HTMLResponse)
 def training_page(request: Request, session: SessionDep) -> HTMLResponse:
     rows = list(session.scalars(select(Policy).order_by(Policy.id.desc())))
     datasets = list(session.scalars(select(Dataset).order_by(Dataset.id.desc())))
-    return render(request, "training.html", policies=rows, datasets=datasets, page="training")
+    worlds = {p.id: world_view(p.world) for p in rows}
+    return render(
+        request, "training.html", policies=rows, datasets=datasets, worlds=worlds, page="training"
+    )
 
 
 @router.get("/training/{policy_id}", response_class=HTMLResponse)
@@ -68,19 +105,44 @@ def training_run_page(request: Request, policy_id: int, session: SessionDep) -> 
     policy = session.get(Policy, policy_id)
     if policy is None:
         raise HTTPException(404, f"policy {policy_id} not found")
-    return render(request, "training_run.html", policy=policy, page="training")
+    return render(
+        request, "training_run.html", policy=policy, world=world_view(policy.world), page="training"
+    )
 
 
 @router.get("/evaluation", response_class=HTMLResponse)
 def evaluation_page(request: Request, session: SessionDep) -> HTMLResponse:
     rows = list(session.scalars(select(EvalRun).order_by(EvalRun.id.desc())))
     policies = list(session.scalars(select(Policy).order_by(Policy.id.desc())))
-    return render(request, "evaluation.html", runs=rows, policies=policies, page="evaluation")
+    worlds = {r.id: world_view(r.world) for r in rows}
+    return render(
+        request, "evaluation.html", runs=rows, policies=policies, worlds=worlds, page="evaluation"
+    )
 
 
 @router.get("/evaluation/compare", response_class=HTMLResponse)
-def evaluation_compare_page(request: Request, runs: str = "") -> HTMLResponse:
-    return render(request, "evaluation_compare.html", run_ids=runs, page="evaluation")
+def evaluation_compare_page(request: Request, session: SessionDep, runs: str = "") -> HTMLResponse:
+    """The curvature table and its across-policy summary line (two analysed runs or more);
+    bad ids render an empty table and the page's API call reports them."""
+    try:
+        ids = parse_ids(runs)
+    except HTTPException:
+        ids = []
+    rows = session.scalars(select(EvalRun).where(EvalRun.id.in_(ids)).order_by(EvalRun.id))
+    analysed = [r for r in rows if (r.summary or {}).get("analysis")]
+    across = (
+        summarize_across_policies([r.summary["analysis"] for r in analysed])
+        if len(analysed) >= 2
+        else None
+    )
+    return render(
+        request,
+        "evaluation_compare.html",
+        run_ids=runs,
+        analysed=analysed,
+        across=across,
+        page="evaluation",
+    )
 
 
 @router.get("/evaluation/{run_id}", response_class=HTMLResponse)
@@ -89,7 +151,14 @@ def evaluation_run_page(request: Request, run_id: int, session: SessionDep) -> H
     if run is None:
         raise HTTPException(404, f"evaluation run {run_id} not found")
     policy = session.get(Policy, run.policy_id) if run.policy_id else None
-    return render(request, "evaluation_run.html", run=run, policy=policy, page="evaluation")
+    return render(
+        request,
+        "evaluation_run.html",
+        run=run,
+        policy=policy,
+        world=world_view(run.world),
+        page="evaluation",
+    )
 
 
 @router.get("/studies", response_class=HTMLResponse)

@@ -12,7 +12,8 @@ from pydantic import BaseModel, ConfigDict
 from sqlalchemy import select
 
 from app.deps import SessionDep, SettingsDep
-from app.models import Job, Policy
+from control.models import Job, Policy
+from control.world import WorldConfig
 
 router = APIRouter(prefix="/api/policies", tags=["policies"])
 
@@ -29,6 +30,7 @@ class PolicyPublic(BaseModel):
     checkpoint_path: str | None
     step: int
     metrics: dict[str, Any]
+    world: WorldConfig | None
     created_at: dt.datetime
 
 

@@ -1,30 +1,28 @@
 """Teleop and replay sessions: worker jobs that serve a viser view; the pages embed it.
 
-A session's viser URL is the first word after "viser " in its job's progress message (the
-worker writes it as soon as the server listens). The app never imports viser or pybullet.
+While a session runs, its job's `live` column holds `{"url", "status"}` and, for teleop,
+`"clients"` (the worker writes it as soon as the server listens). The app never imports viser
+or pybullet.
 """
 
 from __future__ import annotations
-
-import re
 
 from fastapi import APIRouter, HTTPException, Request
 from fastapi.responses import HTMLResponse
 from pydantic import BaseModel, Field
 
 from app.deps import QueueDep, SessionDep
-from app.models import Episode, EvalTrial, Job
 from app.schemas import JobPublic
+from control.models import Episode, EvalTrial, Job
 
 router = APIRouter(tags=["teleop"])
 KINDS = ("teleop_session", "teleop_replay")
-URL_RE = re.compile(r"viser (https?://\S+)")
 
 
 class SessionPublic(BaseModel):
     job: JobPublic
     url: str | None = Field(description="viser view, once the worker serves it")
-    status: str = Field(description="the session's status line (after the URL)")
+    status: str = Field(description="the session's status line (with its viewer count)")
 
 
 class ReplayCreate(BaseModel):
@@ -35,9 +33,11 @@ class ReplayCreate(BaseModel):
 
 
 def session_public(job: Job) -> SessionPublic:
-    m = URL_RE.search(job.message or "")
-    url = m.group(1) if m and job.state == "running" else None
-    status = (job.message or "").split(" | ", 1)[1] if " | " in (job.message or "") else ""
+    live = job.live or {}
+    url = live.get("url") if job.state == "running" else None
+    status = live.get("status", "")
+    if "clients" in live:
+        status = f"{status} | clients {live['clients']}"
     return SessionPublic(job=JobPublic.model_validate(job), url=url, status=status)
 
 

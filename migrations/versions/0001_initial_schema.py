@@ -10,7 +10,7 @@ from collections.abc import Sequence
 import sqlalchemy as sa
 from alembic import op
 
-import app.models
+import control.models
 
 revision: str = "0001"
 down_revision: str | None = None
@@ -34,12 +34,12 @@ def upgrade() -> None:
         sa.Column("max_attempts", sa.Integer(), nullable=False),
         sa.Column("lease_owner", sa.String(length=128), nullable=True),
         sa.Column("last_worker", sa.String(length=128), nullable=True),
-        sa.Column("lease_expires_at", app.models.UTCDateTime(), nullable=True),
+        sa.Column("lease_expires_at", control.models.UTCDateTime(), nullable=True),
         sa.Column("cancel_requested", sa.Boolean(), nullable=False),
-        sa.Column("created_at", app.models.UTCDateTime(), nullable=False),
-        sa.Column("started_at", app.models.UTCDateTime(), nullable=True),
-        sa.Column("finished_at", app.models.UTCDateTime(), nullable=True),
-        sa.Column("updated_at", app.models.UTCDateTime(), nullable=False),
+        sa.Column("created_at", control.models.UTCDateTime(), nullable=False),
+        sa.Column("started_at", control.models.UTCDateTime(), nullable=True),
+        sa.Column("finished_at", control.models.UTCDateTime(), nullable=True),
+        sa.Column("updated_at", control.models.UTCDateTime(), nullable=False),
         sa.PrimaryKeyConstraint("id"),
     )
     with op.batch_alter_table("jobs", schema=None) as batch_op:
@@ -52,7 +52,7 @@ def upgrade() -> None:
         sa.Column("name", sa.String(length=200), nullable=False),
         sa.Column("description", sa.Text(), nullable=False),
         sa.Column("config", sa.JSON(), nullable=False),
-        sa.Column("created_at", app.models.UTCDateTime(), nullable=False),
+        sa.Column("created_at", control.models.UTCDateTime(), nullable=False),
         sa.PrimaryKeyConstraint("id"),
         sa.UniqueConstraint("name"),
     )
@@ -66,7 +66,7 @@ def upgrade() -> None:
         sa.Column("store_path", sa.String(length=500), nullable=True),
         sa.Column("params", sa.JSON(), nullable=False),
         sa.Column("stats", sa.JSON(), nullable=False),
-        sa.Column("created_at", app.models.UTCDateTime(), nullable=False),
+        sa.Column("created_at", control.models.UTCDateTime(), nullable=False),
         sa.ForeignKeyConstraint(["job_id"], ["jobs.id"], ondelete="SET NULL"),
         sa.ForeignKeyConstraint(["parent_id"], ["datasets.id"], ondelete="RESTRICT"),
         sa.PrimaryKeyConstraint("id"),
@@ -85,7 +85,7 @@ def upgrade() -> None:
         sa.Column("tags", sa.JSON(), nullable=False),
         sa.Column("note", sa.Text(), nullable=False),
         sa.Column("attrs", sa.JSON(), nullable=False),
-        sa.Column("created_at", app.models.UTCDateTime(), nullable=False),
+        sa.Column("created_at", control.models.UTCDateTime(), nullable=False),
         sa.ForeignKeyConstraint(["dataset_id"], ["datasets.id"], ondelete="CASCADE"),
         sa.PrimaryKeyConstraint("id"),
         sa.UniqueConstraint("dataset_id", "index", name="uq_episode_index"),
@@ -101,7 +101,7 @@ def upgrade() -> None:
         sa.Column("checkpoint_path", sa.String(length=500), nullable=True),
         sa.Column("step", sa.Integer(), nullable=False),
         sa.Column("metrics", sa.JSON(), nullable=False),
-        sa.Column("created_at", app.models.UTCDateTime(), nullable=False),
+        sa.Column("created_at", control.models.UTCDateTime(), nullable=False),
         sa.ForeignKeyConstraint(["dataset_id"], ["datasets.id"], ondelete="SET NULL"),
         sa.ForeignKeyConstraint(["job_id"], ["jobs.id"], ondelete="SET NULL"),
         sa.PrimaryKeyConstraint("id"),
@@ -116,7 +116,7 @@ def upgrade() -> None:
         sa.Column("seed", sa.Integer(), nullable=False),
         sa.Column("params", sa.JSON(), nullable=False),
         sa.Column("summary", sa.JSON(), nullable=False),
-        sa.Column("created_at", app.models.UTCDateTime(), nullable=False),
+        sa.Column("created_at", control.models.UTCDateTime(), nullable=False),
         sa.ForeignKeyConstraint(["job_id"], ["jobs.id"], ondelete="SET NULL"),
         sa.ForeignKeyConstraint(["policy_id"], ["policies.id"], ondelete="SET NULL"),
         sa.PrimaryKeyConstraint("id"),

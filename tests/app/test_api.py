@@ -5,8 +5,8 @@ from __future__ import annotations
 import httpx
 import pytest
 
-from app.config import Settings
 from app.main import create_app
+from control.settings import Settings
 from tests.conftest import ThreadedServer
 
 

@@ -19,3 +19,18 @@ def test_compose_has_app_worker_and_postgres_profile():
         assert env["CLAB_DATA_DIR"] == "/data"
         assert "CLAB_API_TOKEN" in env  # the app binds 0.0.0.0 in a container: token required
     assert services["app"]["ports"][0].startswith("127.0.0.1:")
+
+
+def test_image_copies_every_installed_package():
+    """The Dockerfile copies each top-level package pyproject.toml installs (a package added
+    to the project but not to the image would break the container at import)."""
+    import tomllib
+
+    include = tomllib.loads((REPO / "pyproject.toml").read_text())["tool"]["setuptools"][
+        "packages"
+    ]["find"]["include"]
+    copied = {
+        line.split()[1] for line in (REPO / "Dockerfile").read_text().splitlines()
+        if line.startswith("COPY ") and len(line.split()) == 3
+    }  # fmt: skip
+    assert {p.rstrip("*") for p in include} <= copied

@@ -6,8 +6,9 @@ from __future__ import annotations
 import httpx
 import pytest
 
-from app.db import make_engine, make_session_factory, session_scope
-from app.models import Dataset, Episode
+from control.db import make_engine, make_session_factory, session_scope
+from control.models import Dataset, Episode
+from control.world import WORLDS
 
 
 @pytest.fixture
@@ -19,6 +20,7 @@ def dataset_id(settings) -> int:
             kind="scripted",
             store_path="datasets/1/store.zarr",
             stats={"episodes": 6, "outcomes": {"I": 5, "III": 1}, "grip_note": "parent"},
+            world=WORLDS["firm-16N"].model_dump(mode="json"),
         )
         s.add(ds)
         s.flush()
@@ -88,7 +90,8 @@ def test_subset_excludes_excluded_episodes_and_maps_store_rows(live_app, dataset
     assert stats["length_mean"] == pytest.approx(305 / 3)
     assert stats["transport_pos_err_cm_mean"] == pytest.approx(5 / 3)
     assert stats["transport_rot_err_deg_mean"] == pytest.approx(10 / 3)
-    assert stats["grip_note"] == "parent" and stats["derived_from"] == dataset_id
+    assert stats["derived_from"] == dataset_id and "grip_note" not in stats  # parent's own
+    assert sub["world"] == WORLDS["firm-16N"].model_dump(mode="json")  # the parent's world
     rnd = httpx.post(
         f"{url}/api/datasets/{dataset_id}/subset",
         json={"name": "rand4", "n": 4, "mode": "random", "seed": 3},
@@ -98,6 +101,11 @@ def test_subset_excludes_excluded_episodes_and_maps_store_rows(live_app, dataset
         for e in httpx.get(f"{url}/api/datasets/{rnd['id']}").json()["episodes"]
     ]
     assert len(rows) == 4 and 1 not in rows and rows == sorted(rows)
+    # the same seeded rule as the worker's store views: same seed, same episodes
+    from control.datasets import choose_subset
+
+    kept = [e["attrs"].get("store_index", e["index"]) for e in eps if e["id"] != eps[1]["id"]]
+    assert rows == choose_subset(kept, 4, "random", 3)
     too_many = httpx.post(f"{url}/api/datasets/{dataset_id}/subset", json={"name": "x", "n": 6})
     assert too_many.status_code == 422 and "n" in too_many.json()["detail"][0]["loc"]
     dup = httpx.post(f"{url}/api/datasets/{dataset_id}/subset", json={"name": "first3", "n": 1})

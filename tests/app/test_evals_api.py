@@ -5,8 +5,8 @@ from __future__ import annotations
 import httpx
 import pytest
 
-from app.db import make_engine, make_session_factory, session_scope
-from app.models import EvalRun, EvalTrial
+from control.db import make_engine, make_session_factory, session_scope
+from control.models import EvalRun, EvalTrial
 
 
 @pytest.mark.parametrize(
@@ -40,7 +40,7 @@ def test_bad_train_params_are_422(live_app, params, field):
 
 
 def test_unknown_override_names_the_config_field(live_app, settings):
-    from app.models import Dataset
+    from control.models import Dataset
 
     engine = make_engine(settings.db_url)
     with session_scope(make_session_factory(engine)) as s:

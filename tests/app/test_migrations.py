@@ -7,9 +7,9 @@ from alembic.autogenerate import compare_metadata
 from alembic.migration import MigrationContext
 from sqlalchemy import inspect
 
-from app.config import Settings
-from app.db import alembic_config, make_engine, upgrade_to_head
-from app.models import Base
+from control.db import alembic_config, make_engine, upgrade_to_head
+from control.models import Base
+from control.settings import Settings
 
 TABLES = {"jobs", "datasets", "episodes", "policies", "eval_runs", "eval_trials", "studies"}
 
@@ -51,3 +51,47 @@ def test_sqlite_pragmas_wal_and_foreign_keys(settings):
         assert conn.exec_driver_sql("PRAGMA journal_mode").scalar() == "wal"
         assert conn.exec_driver_sql("PRAGMA foreign_keys").scalar() == 1
     engine.dispose()
+
+
+def test_0002_backfills_worlds_from_the_old_grip_force_floats(data_dir):
+    """A 0001 database: a 16 N scripted dataset, its subset, a default one, a policy on the
+    subset and a 25 N run; after 0002 each row holds the WorldConfig its float described."""
+    from sqlalchemy import text
+
+    from control.world import WORLDS, WorldConfig
+
+    url = Settings(data_dir=data_dir).db_url
+    cfg = alembic_config(url)
+    command.upgrade(cfg, "0001")
+    engine = make_engine(url)
+    now = "2026-12-15 00:00:00"
+    with engine.begin() as conn:
+        conn.execute(text(
+            "INSERT INTO datasets (id, name, kind, parent_id, params, stats, created_at) VALUES "
+            "(1, 'src16', 'scripted', NULL, '{\"grip_force_n\": 16.0}', '{}', :t),"
+            "(2, 'sub', 'subset', 1, '{\"n\": 3}', '{}', :t),"
+            "(3, 'plain', 'scripted', NULL, '{}', '{}', :t)"
+        ), {"t": now})  # fmt: skip
+        conn.execute(text(
+            "INSERT INTO policies (id, name, dataset_id, preset, config, step, metrics, "
+            "created_at) VALUES (1, 'p', 2, 'smoke', '{}', 0, '{}', :t)"
+        ), {"t": now})  # fmt: skip
+        conn.execute(text(
+            "INSERT INTO eval_runs (id, policy_id, n_trials, seed, params, summary, created_at)"
+            " VALUES (1, 1, 5, 0, '{\"grip_force_n\": 25.0}', '{}', :t)"
+        ), {"t": now})  # fmt: skip
+    command.upgrade(cfg, "0002")
+    with engine.connect() as conn:
+        ds = dict(conn.execute(text("SELECT id, world FROM datasets")).all())
+        pol = conn.execute(text("SELECT world FROM policies")).scalar()
+        run = conn.execute(text("SELECT world FROM eval_runs")).scalar()
+    engine.dispose()
+    import json
+
+    def world(raw: str) -> WorldConfig:
+        return WorldConfig.model_validate(json.loads(raw))
+
+    assert world(ds[1]) == WORLDS["firm-16N"] and world(ds[2]) == WORLDS["firm-16N"]
+    assert world(ds[3]) == WORLDS["tight-9N"]
+    assert world(pol) == WORLDS["firm-16N"]
+    assert world(run).grip_force_n == 25.0 and world(run).name == "tight-9N*"

@@ -8,9 +8,9 @@ import threading
 import pytest
 from pydantic import ValidationError
 
-from app.db import make_engine, make_session_factory
-from app.jobs import JobQueue, LeaseLost, UnknownJobKind
-from app.models import Job
+from control.db import make_engine, make_session_factory
+from control.models import Job
+from control.queue import JobQueue, LeaseLost, UnknownJobKind
 
 
 def test_lifecycle_enqueue_claim_heartbeat_succeed(queue):

@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from app.db import make_engine, make_session_factory, session_scope
-from app.models import EvalRun
+from control.db import make_engine, make_session_factory, session_scope
+from control.models import EvalRun
+from control.world import WORLDS, WorldConfig
 from worker.evaluation.record import load_trial
 
 
@@ -23,10 +24,10 @@ def test_scripted_baseline_evaluation_then_curvature_analysis(settings, queue, w
         run = s.get(EvalRun, job.result["run_id"])
         summary, trials = run.summary, [(t.index, t.seed, t.outcome, t.metrics) for t in run.trials]
         out_dir = settings.data_dir / run.params["out_dir"]
-        grip = run.params["grip_force_n"]
+        world = WorldConfig.model_validate(run.world)
     engine.dispose()
     assert summary["n"] == 2 and sum(summary["counts"].values()) == 2
-    assert grip == 9.0  # the baseline's world: the generation default
+    assert world == WORLDS["tight-9N"]  # the baseline has no training world: the default
     assert summary["binary_success_rate"] == (summary["counts"]["I"] + summary["counts"]["II"]) / 2
     w = summary["wilson_full_success"]
     assert 0 <= w["low"] <= summary["full_success_rate"] <= w["high"] <= 1
@@ -45,29 +46,27 @@ def test_scripted_baseline_evaluation_then_curvature_analysis(settings, queue, w
 
 
 def test_policy_is_evaluated_in_its_training_world_unless_asked(settings):
-    """A policy trained on a subset of a 16 N dataset is evaluated at 16 N by default."""
+    """A policy whose row holds the 16 N world is evaluated there by default; a named world or
+    a grip force in the params wins; the baseline gets the default world."""
     from types import SimpleNamespace
 
-    from app.job_params import EvaluateParams
-    from app.models import Dataset, Policy
-    from worker.jobs.evaluation import evaluation_grip_force
+    from control.job_kinds import EvaluateParams
+    from control.models import Policy
+    from worker.jobs.evaluation import evaluation_world
 
     engine = make_engine(settings.db_url)
     sessions = make_session_factory(engine)
     with session_scope(sessions) as s:
-        parent = Dataset(name="firm", kind="scripted", params={"grip_force_n": 16.0})
-        s.add(parent)
-        s.flush()
-        sub = Dataset(name="firm-10", kind="subset", parent_id=parent.id, params={"n": 10})
-        s.add(sub)
-        s.flush()
-        policy = Policy(name="p", dataset_id=sub.id, preset="smoke", config={})
+        firm = WORLDS["firm-16N"].model_dump(mode="json")
+        policy = Policy(name="p", preset="smoke", config={}, world=firm)
         s.add(policy)
         s.flush()
         policy_id = policy.id
     ctx = SimpleNamespace(sessions=sessions)
-    assert evaluation_grip_force(ctx, EvaluateParams(policy_id=policy_id)) == 16.0
-    asked = EvaluateParams(policy_id=policy_id, grip_force_n=9.0)
-    assert evaluation_grip_force(ctx, asked) == 9.0
-    assert evaluation_grip_force(ctx, EvaluateParams(baseline="scripted")) == 9.0
+    assert evaluation_world(ctx, EvaluateParams(policy_id=policy_id)) == WORLDS["firm-16N"]
+    asked = evaluation_world(ctx, EvaluateParams(policy_id=policy_id, grip_force_n=9.0))
+    assert asked.grip_force_n == 9.0 and asked.name == "firm-16N*"
+    named = EvaluateParams(policy_id=policy_id, world="tight-9N")
+    assert evaluation_world(ctx, named) == WORLDS["tight-9N"]
+    assert evaluation_world(ctx, EvaluateParams(baseline="scripted")) == WORLDS["tight-9N"]
     engine.dispose()

@@ -7,8 +7,8 @@ import signal
 import numpy as np
 from sqlalchemy import select
 
-from app.db import make_engine, make_session_factory, session_scope
-from app.models import Dataset, Episode
+from control.db import make_engine, make_session_factory, session_scope
+from control.models import Dataset, Episode
 from tests.conftest import wait_until
 from worker.data.artifacts import episode_dir, load_stream
 from worker.data.store import EpisodeStore

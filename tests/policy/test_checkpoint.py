@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 import torch
 
+from control.policy_config import make_config
 from worker.data.store import EpisodeStore
 from worker.data.views import select
 from worker.policy.checkpoint import (
@@ -21,7 +22,6 @@ from worker.policy.checkpoint import (
     restore_optimizer,
     save_checkpoint,
 )
-from worker.policy.config import make_config
 from worker.policy.ema import EMA
 from worker.policy.infer import PolicyRunner
 from worker.policy.policy import DiffusionPolicy, ObsActionSpec, SpecMismatch

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from worker.policy.config import PRESETS, ConfigError, PolicyConfig, make_config
+from control.policy_config import PRESETS, ConfigError, PolicyConfig, make_config
 
 
 @pytest.mark.parametrize("name", sorted(PRESETS))

@@ -129,10 +129,10 @@ def test_obs_encoder_dims() -> None:
 
 
 def test_fixed_batch_overfit_drops_loss_tenfold(tmp_path) -> None:
+    from control.policy_config import make_config
     from worker.data.sampler import PolicyWindowDataset, WindowSpec
     from worker.data.store import EpisodeStore
     from worker.data.synthetic import fill_store
-    from worker.policy.config import make_config
     from worker.policy.policy import DiffusionPolicy, ObsActionSpec
     from worker.policy.train import fit_normalizer
 

@@ -13,9 +13,9 @@ import numpy as np
 import pytest
 import torch
 
+from control.policy_config import make_config
 from worker.data.store import EpisodeStore
 from worker.policy.checkpoint import list_checkpoints, read_checkpoint
-from worker.policy.config import make_config
 from worker.policy.infer import PolicyRunner
 from worker.policy.policy import SpecMismatch
 from worker.policy.train import lr_at, train_policy
@@ -104,7 +104,7 @@ _KILLED = textwrap.dedent(
     sys.path.insert(0, {repo!r})
     torch.set_num_threads(1)
     from worker.data.store import EpisodeStore
-    from worker.policy.config import make_config
+    from control.policy_config import make_config
     from worker.policy.train import train_policy
     def die(step, total, metrics):
         if step == 25:

@@ -18,8 +18,8 @@ def ctx(settings, queue):
 
 
 def test_recorded_episode_appears_in_dataset(session, env, ctx, settings):
-    from app.db import session_scope
-    from app.models import Dataset, Episode
+    from control.db import session_scope
+    from control.models import Dataset, Episode
     from worker.data.store import EpisodeStore
     from worker.jobs.teleop import save_teleop_episode
 

@@ -7,8 +7,8 @@ import httpx
 
 
 def _episode(settings) -> int:
-    from app.db import make_engine, make_session_factory, session_scope
-    from app.models import Dataset, Episode
+    from control.db import make_engine, make_session_factory, session_scope
+    from control.models import Dataset, Episode
 
     with session_scope(make_session_factory(make_engine(settings.db_url))) as s:
         ds = Dataset(name="t", kind="teleop", store_path="datasets/x/store.zarr")
@@ -49,8 +49,8 @@ def test_replay_is_reused_per_episode_and_page_renders(live_app, settings):
 
 
 def test_trial_replay_route(live_app, settings):
-    from app.db import make_engine, make_session_factory, session_scope
-    from app.models import EvalRun, EvalTrial
+    from control.db import make_engine, make_session_factory, session_scope
+    from control.models import EvalRun, EvalTrial
 
     with session_scope(make_session_factory(make_engine(settings.db_url))) as s:
         run = EvalRun(n_trials=1, baseline="scripted")

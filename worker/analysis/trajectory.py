@@ -1,7 +1,7 @@
 """Curvature and constraint error along a joint trajectory of the bimanual task.
 
 For each configuration q_t: the Kretschmann scalar of the level set of X_LR through q_t
-(CURVATURE.md §7, the study's choice for off-manifold policy states) and the constraint
+(docs/specs/curvature.md §7, the study's choice for off-manifold policy states) and the constraint
 error of X_LR(q_t) against the reference X0 = X_LR(q0).
 """
 
@@ -58,3 +58,18 @@ def curvature_along_trajectory(q: np.ndarray, q0: np.ndarray) -> TrajectoryCurva
         pos_err=pos,
         rot_err=rot,
     )
+
+
+def episode_curvature(q14: np.ndarray, lock: np.ndarray) -> dict:
+    """K of the level set of X_LR through each commanded configuration, and the constraint
+    error against X_LR at the first locked sample (the grasp); all samples of the episode."""
+    locked = np.flatnonzero(np.asarray(lock, dtype=bool))
+    q0 = q14[locked[0]] if locked.size else q14[0]
+    res = curvature_along_trajectory(q14, q0)
+    return {
+        "K": res.K.tolist(),
+        "singular": res.singular.tolist(),
+        "pos_err_cm": (res.pos_err * 100).tolist(),
+        "rot_err_deg": np.degrees(res.rot_err).tolist(),
+        "locked": np.asarray(lock, dtype=bool).tolist(),
+    }

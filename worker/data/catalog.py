@@ -12,7 +12,7 @@ from pathlib import Path
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
-from app.models import Dataset, Episode
+from control.models import Dataset, Episode
 from worker.data.store import EpisodeStore
 from worker.data.views import EpisodeView
 

@@ -19,6 +19,7 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
+from control.vocab import ACTIONS
 from worker.data.store import EpisodeStore, is_image_key
 from worker.data.views import EpisodeSource, EpisodeView, ViewSpec, spec_of
 
@@ -120,7 +121,7 @@ class WindowSpec:
     """Which keys a policy window holds and how long it is (DP's symbols)."""
 
     obs_keys: tuple[str, ...]
-    action_key: str = "actions"
+    action_key: str = ACTIONS
     horizon: int = 16  # predicted actions per window
     n_obs_steps: int = 2
     n_action_steps: int = 8

@@ -10,12 +10,11 @@ simulated joint angles (adds tracking error).
 
 from __future__ import annotations
 
-from collections import Counter
-from collections.abc import Iterable, Sequence
 from typing import Any
 
 import numpy as np
 
+from control.vocab import ACTIONS, OBS_JOINTS, TELEOP_LOCK
 from worker.robot.geometry import pose_error
 from worker.robot.kinematics import X_LR_batch
 
@@ -50,10 +49,10 @@ def transport_errors(q14: np.ndarray, lock: np.ndarray) -> tuple[np.ndarray, np.
 
 def episode_transport_error(data: dict[str, np.ndarray]) -> dict[str, dict[str, float] | None]:
     """Mean/max transport errors of one episode (cm, deg), commanded and measured."""
-    lock = np.asarray(data["teleop_lock"], dtype=bool)
+    lock = np.asarray(data[TELEOP_LOCK], dtype=bool)
     out: dict[str, dict[str, float] | None] = {}
-    for name, key in (("commanded", "actions"), ("measured", "joints")):
-        mask = action_lock(lock) if key == "actions" else lock
+    for name, key in (("commanded", ACTIONS), ("measured", OBS_JOINTS)):
+        mask = action_lock(lock) if key == ACTIONS else lock
         pos, rot = transport_errors(np.asarray(data[key])[:, :14], mask)
         out[name] = (
             None
@@ -69,50 +68,24 @@ def episode_transport_error(data: dict[str, np.ndarray]) -> dict[str, dict[str, 
     return out
 
 
-def dataset_stats(
-    lengths: Sequence[int],
-    outcomes: Iterable[str | None],
-    per_episode_errors: Sequence[dict[str, Any]],
-    policy_hz: float = 10.0,
-) -> dict[str, Any]:
-    """Aggregate stats stored on the Dataset row (JSON). Errors are means over episodes of each
-    episode's mean transport error (the study's Table I convention)."""
-    lengths = np.asarray(lengths, dtype=float)
-    stats: dict[str, Any] = {
-        "episodes": int(lengths.size),
-        "outcomes": dict(Counter(o for o in outcomes if o)),
-        "length_mean": float(lengths.mean()) if lengths.size else None,
-        "length_std": float(lengths.std()) if lengths.size else None,
-        "duration_s_mean": float(lengths.mean() / policy_hz) if lengths.size else None,
-    }
-    for source in ("commanded", "measured"):
-        rows = [e[source] for e in per_episode_errors if e.get(source)]
-        prefix = "transport" if source == "commanded" else "measured_transport"
-        for key, name in (("pos_cm_mean", "pos_err_cm"), ("rot_deg_mean", "rot_err_deg")):
-            vals = np.array([r[key] for r in rows])
-            stats[f"{prefix}_{name}_mean"] = float(vals.mean()) if vals.size else None
-            stats[f"{prefix}_{name}_std"] = float(vals.std()) if vals.size else None
-    return stats
-
-
 def episode_summary(data: dict[str, np.ndarray], attrs: dict[str, Any], hz: float) -> dict:
     """What the dataset page plots: joints and the commanded X_LR error over time."""
-    q = np.asarray(data["actions"])[:, :14]
+    q = np.asarray(data[ACTIONS])[:, :14]
     T = len(q)
     pos = np.zeros(T)
     rot = np.zeros(T)
-    lock = np.asarray(data["teleop_lock"], dtype=bool)
+    lock = np.asarray(data[TELEOP_LOCK], dtype=bool)
     for a, b in transport_mask(action_lock(lock)):
         X = X_LR_batch(q[a:b])
         p, r = pose_error(np.broadcast_to(X[0], X.shape), X)
         pos[a:b], rot[a:b] = p * 100, np.degrees(r)
-    from worker.cli_analysis import episode_curvature
+    from worker.analysis.trajectory import episode_curvature
 
     K = np.asarray(episode_curvature(q, lock)["K"])
     return {
         "t": (np.arange(T) / hz).round(4).tolist(),
         "K": [float(f"{k:.5g}") for k in K],
-        "joints": np.asarray(data["joints"]).round(5).tolist(),
+        OBS_JOINTS: np.asarray(data[OBS_JOINTS]).round(5).tolist(),
         "pos_err_cm": pos.round(6).tolist(),
         "rot_err_deg": rot.round(6).tolist(),
         "lock_intervals": attrs.get("lock_intervals", []),

@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from control.vocab import ACTIONS, OBS_BOX_POSE, OBS_JOINTS, OBS_PREV_GRIP
+
 Q_HOME = np.array([0.0, 0.6, 0.0, -1.4, 0.0, 1.1, 0.0] * 2)
 Q_SHELF = Q_HOME + np.array(
     [0.5, -0.2, 0.1, 0.4, 0.0, -0.3, 0.2, -0.5, -0.2, -0.1, 0.4, 0.0, -0.3, -0.2]
@@ -58,10 +60,10 @@ def episode(
     quat = np.array([0.0, 0.0, np.sin(yaw / 2), np.cos(yaw / 2)])
     box_pose = np.tile(np.concatenate([[x, y, 0.05], quat]), (T, 1))
     data = {
-        "actions": actions.astype(np.float32),
-        "joints": q[:T].astype(np.float32),
-        "prev_grip": prev_grip.astype(np.float32),
-        "box_pose": box_pose.astype(np.float32),
+        ACTIONS: actions.astype(np.float32),
+        OBS_JOINTS: q[:T].astype(np.float32),
+        OBS_PREV_GRIP: prev_grip.astype(np.float32),
+        OBS_BOX_POSE: box_pose.astype(np.float32),
     }
     for i, cam in enumerate(cameras):
         data[cam] = _render(x, y, q[:T, i], image_hw)

@@ -15,6 +15,7 @@ from typing import Any, Protocol
 import numpy as np
 import zarr
 
+from control.datasets import choose_subset
 from worker.data.store import EpisodeStore
 
 
@@ -111,19 +112,12 @@ def _kept(parent: EpisodeStore, exclude: Iterable[int]) -> list[int]:
 
 def first_n(parent: EpisodeStore, n: int, exclude: Iterable[int] = ()) -> EpisodeView:
     """The first `n` non-excluded episodes, in store order."""
-    kept = _kept(parent, exclude)
-    if not 0 < n <= len(kept):
-        raise ValueError(f"n must be in [1, {len(kept)}] (non-excluded episodes), got {n}")
-    return EpisodeView(parent, kept[:n])
+    return EpisodeView(parent, choose_subset(_kept(parent, exclude), n, "first"))
 
 
 def random_n(parent: EpisodeStore, n: int, seed: int, exclude: Iterable[int] = ()) -> EpisodeView:
     """`n` non-excluded episodes drawn without replacement (seeded), kept in store order."""
-    kept = _kept(parent, exclude)
-    if not 0 < n <= len(kept):
-        raise ValueError(f"n must be in [1, {len(kept)}] (non-excluded episodes), got {n}")
-    pick = np.random.default_rng(seed).choice(len(kept), size=n, replace=False)
-    return EpisodeView(parent, sorted(kept[i] for i in pick))
+    return EpisodeView(parent, choose_subset(_kept(parent, exclude), n, "random", seed))
 
 
 def select(

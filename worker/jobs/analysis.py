@@ -2,7 +2,7 @@
 box, correlated with that knot's constraint error, and the per-outcome JS divergence.
 
 Each knot's configuration is the predicted joint vector (the policy's action); its curvature is
-that of the level set of X_LR through it (CURVATURE.md §7). The result is stored on the
+that of the level set of X_LR through it (docs/specs/curvature.md §7). The result is stored on the
 EvalRun row (`summary["analysis"]`), with a sample of (K, error) pairs for the scatter plot.
 """
 
@@ -13,10 +13,11 @@ from typing import Any
 
 import numpy as np
 
-from app.db import session_scope
-from app.job_params import AnalyzeRunParams
-from app.models import EvalRun
-from worker.context import JobContext
+from control.db import session_scope
+from control.job_kinds import AnalyzeRunParams
+from control.models import EvalRun
+from control.results import AnalysisReport
+from worker.jobs.context import JobContext
 
 SCATTER_POINTS = 4000
 
@@ -68,7 +69,8 @@ def run_analyze_run(ctx: JobContext, params: AnalyzeRunParams) -> dict[str, Any]
     }
     with session_scope(ctx.sessions) as s:
         run = s.get(EvalRun, params.run_id)
-        run.summary = {**run.summary, "analysis": result}
+        report = AnalysisReport.model_validate(result).model_dump(mode="json")
+        run.summary = {**run.summary, "analysis": report}
     return {
         "run_id": params.run_id,
         "n_pairs": result["n_pairs"],

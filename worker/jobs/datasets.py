@@ -15,13 +15,16 @@ from typing import Any
 import numpy as np
 from sqlalchemy import select
 
-from app.db import session_scope
-from app.job_params import GenerateDemosParams, PerturbDatasetParams
-from app.models import Dataset, Episode
-from worker.context import JobContext
+from control.datasets import dataset_stats
+from control.db import session_scope
+from control.job_kinds import GenerateDemosParams, PerturbDatasetParams
+from control.models import Dataset, Episode
+from control.vocab import ACTIONS
+from control.world import CameraWorld, WorldConfig
 from worker.data import artifacts
-from worker.data.stats import dataset_stats, episode_summary, episode_transport_error
+from worker.data.stats import episode_summary, episode_transport_error
 from worker.data.store import EpisodeStore
+from worker.jobs.context import JobContext
 
 
 def episode_seed(base_seed: int, k: int) -> int:
@@ -29,7 +32,16 @@ def episode_seed(base_seed: int, k: int) -> int:
     return int(np.random.SeedSequence([base_seed, k]).generate_state(1)[0] & 0x7FFFFFFF)
 
 
-def _dataset_for_job(ctx: JobContext, name: str, kind: str, params: dict, parent_id=None):
+def stored_world(ds: Dataset) -> WorldConfig:
+    """The world a dataset's episodes were recorded in (every row holds one since 0002)."""
+    if not ds.world:
+        raise ValueError(f"dataset {ds.id} has no world recorded")
+    return WorldConfig.model_validate(ds.world)
+
+
+def _dataset_for_job(
+    ctx: JobContext, name: str, kind: str, params: dict, *, world: WorldConfig, parent_id=None
+):  # noqa: ANN001, ANN202
     """The job's dataset row (created on first run, reused on a retry) and its store path."""
     rel = Path("datasets") / f"job_{ctx.job_id:06d}" / "store.zarr"
     with session_scope(ctx.sessions) as s:
@@ -42,6 +54,7 @@ def _dataset_for_job(ctx: JobContext, name: str, kind: str, params: dict, parent
                 parent_id=parent_id,
                 store_path=str(rel),
                 params=params,
+                world=world.model_dump(mode="json"),
             )
             s.add(ds)
             s.flush()
@@ -121,7 +134,7 @@ def commit_episode(
         artifacts.save_thumbnail(store.path, i, thumbnail)
     idx = store.append_episode(data, attrs)
     with session_scope(ctx.sessions) as s:
-        s.add(_episode_row(dataset_id, idx, len(data["actions"]), attrs))
+        s.add(_episode_row(dataset_id, idx, len(data[ACTIONS]), attrs))
     return idx
 
 
@@ -131,7 +144,7 @@ def finalize_stats(ctx: JobContext, dataset_id: int, store: EpisodeStore, extra:
         [_length(store, i) for i in range(store.n_episodes)],
         [(a.get("outcome") or {}).get("outcome") for a in attrs],
         [a.get("transport_error", {}) for a in attrs],
-    )
+    ).model_dump(mode="json")
     stats.update(extra)
     with session_scope(ctx.sessions) as s:
         s.get(Dataset, dataset_id).stats = stats
@@ -141,28 +154,25 @@ def finalize_stats(ctx: JobContext, dataset_id: int, store: EpisodeStore, extra:
 # ---- generate_demos --------------------------------------------------------------------------
 
 
-def _demo_worker_init(image_size: int, obs_mode: str, grip_force_n: float) -> None:
+def _demo_worker_init(world_json: dict) -> None:
     import torch  # noqa: F401 - keep BLAS threads from fighting the sim
 
     global _DEMO  # the pool process's own env, reused across its episodes
-    _DEMO = _make_demonstrator(image_size, obs_mode, grip_force_n)
+    _DEMO = _make_demonstrator(WorldConfig.model_validate(world_json))
 
 
-def scene_config(grip_force_n: float):  # noqa: ANN201 - SceneConfig, imported lazily
-    from worker.sim.gripper import GripperSpec
-    from worker.sim.scene import SceneConfig
+def _thumbnail_world(world: WorldConfig) -> WorldConfig:
+    """`world` with a camera to render thumbnails from when it records no images (cameras
+    are not simulated: they change no trajectory)."""
+    return world if world.cameras is not None else world.with_cameras(CameraWorld())
 
-    return SceneConfig(gripper=GripperSpec(finger_force=grip_force_n))
 
-
-def _make_demonstrator(image_size: int, obs_mode: str, grip_force_n: float):  # noqa: ANN202
+def _make_demonstrator(world: WorldConfig):  # noqa: ANN202
     from worker.demos.expert import Demonstrator, ExpertConfig
-    from worker.sim.cameras import CameraConfig
-    from worker.sim.env import BimanualBoxEnv, EnvConfig
+    from worker.sim.world import make_env
 
-    cams = CameraConfig(width=image_size, height=image_size)
-    env = BimanualBoxEnv(EnvConfig(scene=scene_config(grip_force_n), cameras=cams))
-    return Demonstrator(env, ExpertConfig(images=obs_mode == "image"))
+    env = make_env(_thumbnail_world(world))
+    return Demonstrator(env, ExpertConfig(images=world.cameras is not None))
 
 
 def _run_demo(demo, seed: int, distribution: str) -> tuple[dict, dict, dict, np.ndarray]:  # noqa: ANN001
@@ -177,8 +187,9 @@ def _run_demo_in_pool(args: tuple[int, str]) -> tuple[dict, dict, dict, np.ndarr
 
 def _episodes(params: GenerateDemosParams, seeds: list[int]) -> Iterator[tuple]:
     """Demonstrations in seed order, from this process or a pool of `processes`."""
+    world = params.dataset_world()
     if params.processes == 1 or len(seeds) <= 1:
-        demo = _make_demonstrator(params.image_size, params.obs_mode, params.grip_force_n)
+        demo = _make_demonstrator(world)
         try:
             for seed in seeds:
                 yield _run_demo(demo, seed, params.distribution)
@@ -188,16 +199,15 @@ def _episodes(params: GenerateDemosParams, seeds: list[int]) -> Iterator[tuple]:
     import multiprocessing as mp
 
     ctx = mp.get_context("spawn")
-    with ctx.Pool(
-        params.processes,
-        _demo_worker_init,
-        (params.image_size, params.obs_mode, params.grip_force_n),
-    ) as pool:
+    with ctx.Pool(params.processes, _demo_worker_init, (world.model_dump(mode="json"),)) as pool:
         yield from pool.imap(_run_demo_in_pool, [(s, params.distribution) for s in seeds])
 
 
 def run_generate_demos(ctx: JobContext, params: GenerateDemosParams) -> dict[str, Any]:
-    dataset_id, path = _dataset_for_job(ctx, params.name, "scripted", params.model_dump())
+    world = params.dataset_world()
+    dataset_id, path = _dataset_for_job(
+        ctx, params.name, "scripted", params.model_dump(), world=world
+    )
     store = _open_store(path, {"kind": "scripted", "params": params.model_dump()})
     _reconcile(ctx, dataset_id, store)
     start = store.n_episodes
@@ -214,45 +224,24 @@ def run_generate_demos(ctx: JobContext, params: GenerateDemosParams) -> dict[str
 # ---- perturb_dataset -------------------------------------------------------------------------
 
 
-def _env_like(source_keys: list[str], sample: dict[str, np.ndarray], grip_force_n: float):  # noqa: ANN202
-    """An env in the source's world (grip force) rendering the same cameras at the same size."""
-    from worker.sim.cameras import CameraConfig
-    from worker.sim.env import BimanualBoxEnv, EnvConfig
-
-    scene = scene_config(grip_force_n)
-    cams = [k for k in source_keys if k.startswith("cam_")]
-    if not cams:
-        return BimanualBoxEnv(EnvConfig(scene=scene, cameras=CameraConfig())), False
-    h, w = sample[cams[0]].shape[1:3]
-    return BimanualBoxEnv(EnvConfig(scene=scene, cameras=CameraConfig(width=w, height=h))), True
-
-
-def world_grip_force(s, ds: Dataset | None) -> float:  # noqa: ANN001
-    """The grip force a dataset's episodes were recorded with (subsets: their parent's;
-    None or no record: the generation default)."""
-    while ds is not None:
-        if "grip_force_n" in ds.params:
-            return float(ds.params["grip_force_n"])
-        ds = s.get(Dataset, ds.parent_id) if ds.parent_id else None
-    return GenerateDemosParams.model_fields["grip_force_n"].default
-
-
 def run_perturb_dataset(ctx: JobContext, params: PerturbDatasetParams) -> dict[str, Any]:
     from worker.data.catalog import open_dataset, store_index
     from worker.demos.perturb import regenerate
+    from worker.sim.world import make_env
 
     with session_scope(ctx.sessions) as s:
         src_ds, src_view, src_rows = open_dataset(s, ctx.data_dir, params.source_dataset_id)
         src_indices = [store_index(e) for e in src_rows]
-        grip = world_grip_force(s, src_ds)
+        world = stored_world(src_ds)
     src_store = src_view.parent
-    meta = {**params.model_dump(), "grip_force_n": grip}
-    dataset_id, path = _dataset_for_job(ctx, params.name, "perturbed", meta, parent_id=src_ds.id)
+    dataset_id, path = _dataset_for_job(
+        ctx, params.name, "perturbed", params.model_dump(), parent_id=src_ds.id, world=world
+    )
     store = _open_store(path, {"kind": "perturbed", "params": params.model_dump()})
     _reconcile(ctx, dataset_id, store)
     done = {store.episode_attrs(i).get("source_episode") for i in range(store.n_episodes)}
-    first = src_store.episode(src_indices[0])
-    env, images = _env_like(src_store.keys, first, grip)
+    env = make_env(_thumbnail_world(world))
+    images = world.cameras is not None
     retried, dropped, skipped, attempts_total = 0, [], [], 0
     n = len(src_indices)
     try:

@@ -13,11 +13,12 @@ from typing import Any
 
 from sqlalchemy import delete, select
 
-from app.db import session_scope
-from app.job_params import EvaluateParams
-from app.models import Dataset, EvalRun, EvalTrial, Policy
-from worker.context import JobCancelled, JobContext, JobInterrupted
-from worker.jobs.datasets import world_grip_force
+from control.db import session_scope
+from control.job_kinds import EvaluateParams
+from control.models import EvalRun, EvalTrial, Policy
+from control.results import RunSummary
+from control.world import WorldConfig
+from worker.jobs.context import JobCancelled, JobContext, JobInterrupted
 
 INTERVAL_NOTE = (
     "Bars: share of trials per outcome. Whisker: two-sided 95% Wilson score interval (z = 1.96, "
@@ -26,35 +27,38 @@ INTERVAL_NOTE = (
 
 
 def page_summary(s: dict[str, Any]) -> dict[str, Any]:
-    """RunSummary.to_dict() -> the fields the run page, comparison view and tables read."""
+    """The evaluation's full summary -> the typed `control.results.RunSummary` stored on the
+    run row (what the run page, the comparison view and the tables read)."""
     o, e = s["outcomes"], s["errors"]
-    return {
-        "status": s["status"],
-        "n": o["n"],
-        "counts": o["counts"],
-        "rates": o["rates"],
-        "binary_success_rate": o["binary_success"]["rate"],
-        "full_success_rate": o["full_success"]["rate"],
-        "wilson_full_success": o["full_success"]["wilson"],
-        "wilson_binary_success": o["binary_success"]["wilson"],
-        "interval_note": INTERVAL_NOTE,
-        "errors": {
-            "pos_cm": e["position_cm"],
-            "rot_deg": e["orientation_deg"],
-            "per_trial_means": e["per_trial_means"],
-            "by_outcome": e["by_outcome"],
-            "n_knots": e["n_knots"],
-            "n_predictions": e["n_predictions"],
-        },  # fmt: skip
-        "histograms": {
-            "pos_cm": e["histogram_position_cm"],
-            "rot_deg": e["histogram_orientation_deg"],
-        },  # fmt: skip
-        "timing": s["timing"],
-        "artifacts": {k: v for k, v in s["artifacts"].items() if k != "dir"},
-        "restarts": s["restarts"],
-        "resumed": s["resumed"],
-    }
+    return RunSummary.model_validate(
+        {
+            "status": s["status"],
+            "n": o["n"],
+            "counts": o["counts"],
+            "rates": o["rates"],
+            "binary_success_rate": o["binary_success"]["rate"],
+            "full_success_rate": o["full_success"]["rate"],
+            "wilson_full_success": o["full_success"]["wilson"],
+            "wilson_binary_success": o["binary_success"]["wilson"],
+            "interval_note": INTERVAL_NOTE,
+            "errors": {
+                "pos_cm": e["position_cm"],
+                "rot_deg": e["orientation_deg"],
+                "per_trial_means": e["per_trial_means"],
+                "by_outcome": e["by_outcome"],
+                "n_knots": e["n_knots"],
+                "n_predictions": e["n_predictions"],
+            },  # fmt: skip
+            "histograms": {
+                "pos_cm": e["histogram_position_cm"],
+                "rot_deg": e["histogram_orientation_deg"],
+            },  # fmt: skip
+            "timing": s["timing"],
+            "artifacts": {k: v for k, v in s["artifacts"].items() if k != "dir"},
+            "restarts": s["restarts"],
+            "resumed": s["resumed"],
+        }
+    ).model_dump(mode="json")
 
 
 def _policy_factory(ctx: JobContext, params: EvaluateParams):  # noqa: ANN202
@@ -74,15 +78,16 @@ def _policy_factory(ctx: JobContext, params: EvaluateParams):  # noqa: ANN202
     return policy_factory("checkpoint", **kwargs), label
 
 
-def evaluation_grip_force(ctx: JobContext, params: EvaluateParams) -> float:
-    """The requested grip force, else the world of the policy's training dataset (a policy
-    is evaluated in the world it learned in unless asked otherwise)."""
-    if params.grip_force_n is not None:
-        return params.grip_force_n
-    with session_scope(ctx.sessions) as s:
-        policy = s.get(Policy, params.policy_id) if params.policy_id else None
-        dataset = s.get(Dataset, policy.dataset_id) if policy and policy.dataset_id else None
-        return world_grip_force(s, dataset)  # no dataset: the generation default
+def evaluation_world(ctx: JobContext, params: EvaluateParams) -> WorldConfig:
+    """The world to evaluate in: the policy's training world (stored on the policy row)
+    unless the params name one; fields the params set go on top."""
+    training = None
+    if params.policy_id is not None:
+        with session_scope(ctx.sessions) as s:
+            policy = s.get(Policy, params.policy_id)
+            if policy is not None and policy.world:
+                training = WorldConfig.model_validate(policy.world)
+    return params.evaluation_world(training)
 
 
 def run_evaluate(ctx: JobContext, params: EvaluateParams) -> dict[str, Any]:
@@ -90,13 +95,12 @@ def run_evaluate(ctx: JobContext, params: EvaluateParams) -> dict[str, Any]:
     from worker.evaluation.rollout import RolloutConfig
 
     factory, label = _policy_factory(ctx, params)
-    grip_force_n = evaluation_grip_force(ctx, params)
+    world = evaluation_world(ctx, params)
     rel = Path("evals") / f"job_{ctx.job_id:06d}"
     out_dir = ctx.data_dir / rel
     cfg = RolloutConfig(
         distribution=params.distribution,
         time_limit=params.max_duration_s,
-        finger_force=grip_force_n,
     )
     summary = evaluate(
         factory,
@@ -104,6 +108,7 @@ def run_evaluate(ctx: JobContext, params: EvaluateParams) -> dict[str, Any]:
         params.seed,
         params.processes,
         out_dir,
+        world=world,
         config=cfg,
         on_progress=lambda done, total, msg: ctx.progress(done / total, msg),
         should_cancel=lambda: ctx.cancelled.is_set() or ctx.stop_event.is_set(),
@@ -120,9 +125,9 @@ def run_evaluate(ctx: JobContext, params: EvaluateParams) -> dict[str, Any]:
             s.add(run)
         run.policy_id = params.policy_id
         run.baseline = params.baseline
+        run.world = world.model_dump(mode="json")
         run.params = {
             **params.model_dump(),
-            "grip_force_n": grip_force_n,
             "out_dir": str(rel),
             "policy": label,
         }

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import time
 
-from app.job_params import NoopParams
-from worker.context import JobContext
+from control.job_kinds import NoopParams
+from worker.jobs.context import JobContext
 
 
 def run_noop(ctx: JobContext, params: NoopParams) -> dict:

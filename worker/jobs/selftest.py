@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import platform
 
-from app.job_params import SelftestParams
-from worker.context import JobContext
+from control.job_kinds import SelftestParams
+from worker.jobs.context import JobContext
 
 
 def run_selftest(ctx: JobContext, params: SelftestParams) -> dict:

@@ -20,10 +20,12 @@ from typing import Any
 import numpy as np
 from sqlalchemy import select
 
-from app.db import session_scope
-from app.job_params import TeleopReplayParams, TeleopSessionParams
-from app.models import Dataset, Episode
-from worker.context import JobCancelled, JobContext, JobInterrupted
+from control.db import session_scope
+from control.job_kinds import TeleopReplayParams, TeleopSessionParams
+from control.models import Dataset, Episode
+from control.vocab import ACTIONS
+from control.world import WorldConfig
+from worker.jobs.context import JobCancelled, JobContext, JobInterrupted
 
 log = logging.getLogger("worker.teleop")
 SCENE_HZ = 25.0  # scene mirror updates per second (the control loop runs at 100 Hz)
@@ -54,19 +56,31 @@ def start_viser(port_range: tuple[int, int]):  # noqa: ANN201
     return server, f"http://127.0.0.1:{server.get_port()}/"
 
 
-def save_teleop_episode(ctx: JobContext, name: str, episode, thumbnail) -> tuple[int, int]:  # noqa: ANN001
-    """Append `episode` to the teleop dataset `name` (created if missing); (dataset id, index)."""
+def save_teleop_episode(
+    ctx: JobContext,
+    name: str,
+    episode,
+    thumbnail,
+    world: WorldConfig,  # noqa: ANN001
+) -> tuple[int, int]:
+    """Append `episode`, recorded in `world`, to the teleop dataset `name` (created if
+    missing; an existing one must hold the same world); (dataset id, index)."""
     from worker.jobs.datasets import _open_store, commit_episode, finalize_stats
 
     with session_scope(ctx.sessions) as s:
         ds = s.scalar(select(Dataset).where(Dataset.name == name))
         if ds is None:
-            ds = Dataset(name=name, kind="teleop", job_id=ctx.job_id or None, params={})
+            ds = Dataset(
+                name=name, kind="teleop", job_id=ctx.job_id or None, params={},
+                world=world.model_dump(mode="json"),
+            )  # fmt: skip
             s.add(ds)
             s.flush()
             ds.store_path = str(Path("datasets") / f"teleop_{ds.id:06d}" / "store.zarr")
         elif ds.kind != "teleop":
             raise ValueError(f"dataset {name!r} is a {ds.kind} dataset, not teleop")
+        elif ds.world and WorldConfig.model_validate(ds.world) != world:
+            raise ValueError(f"dataset {name!r} was recorded in another world: {ds.world}")
         ds_id, path = ds.id, ctx.data_dir / ds.store_path
     store = _open_store(path, {"kind": "teleop"})
     idx = commit_episode(ctx, ds_id, store, episode.data, episode.stream, episode.attrs, thumbnail)
@@ -110,17 +124,19 @@ def _housekeeping(
 
 def run_teleop_session(ctx: JobContext, params: TeleopSessionParams) -> dict[str, Any]:
     from worker.sim.cameras import CameraConfig
-    from worker.sim.env import BimanualBoxEnv, EnvConfig
+    from worker.sim.world import make_env
     from worker.teleop.camera_feed import CameraFeed
     from worker.teleop.scene_mirror import SceneMirror
     from worker.teleop.session import TeleopSession
     from worker.teleop.viser_ui import TeleopUI
 
     cams = CameraConfig(width=params.image_size, height=params.image_size)
-    env = BimanualBoxEnv(EnvConfig(cameras=None))  # the panel's images come from a helper
+    world = params.resolved_world()
+    env = make_env(world, images=False)  # the panel's images come from a helper process
     env.reset(seed=params.seed, distribution=params.distribution)
     session = TeleopSession(env)
     server, url = start_viser(ctx.settings.teleop_port_range)
+    ctx.set_live({"url": url, "status": "starting"})
     ctx.progress(0.0, f"viser {url} | starting", force=True)
     feed = None
     try:
@@ -131,8 +147,8 @@ def run_teleop_session(ctx: JobContext, params: TeleopSessionParams) -> dict[str
 
         def save(ep, name: str) -> str:  # noqa: ANN001
             thumb = feed.images.get("cam_front", (0, None))[1] if feed else None
-            ds_id, idx = save_teleop_episode(ctx, name, ep, thumb)
-            n = len(ep.data["actions"])
+            ds_id, idx = save_teleop_episode(ctx, name, ep, thumb, world)
+            n = len(ep.data[ACTIONS])
             return f"saved episode {idx} ({n} steps) to dataset {name!r} (#{ds_id})"
 
         ui = TeleopUI(server, session, save, params.dataset_name, feed.names if feed else ())
@@ -141,7 +157,9 @@ def run_teleop_session(ctx: JobContext, params: TeleopSessionParams) -> dict[str
         def beat() -> None:
             ui.refresh(feed.images if feed else None)
             n = len(server.get_clients())
-            ctx.progress(0.0, f"viser {url} | {session.status().line()} | clients {n}")
+            line = session.status().line()
+            ctx.set_live({"url": url, "status": line, "clients": n})
+            ctx.progress(0.0, f"viser {url} | {line} | clients {n}")
             if time.monotonic() - session.last_input > params.idle_timeout_s:
                 stopper.stop("idle timeout")
 
@@ -198,7 +216,7 @@ def load_trial(ctx: JobContext, trial_id: int) -> tuple[dict, dict, str]:
     """(replay data, attrs, title) of one evaluation trial from its artifact (record.py)."""
     import json
 
-    from app.models import EvalTrial
+    from control.models import EvalTrial
     from worker.teleop.replay import trial_replay_data
 
     with session_scope(ctx.sessions) as s:
@@ -225,6 +243,7 @@ def run_teleop_replay(ctx: JobContext, params: TeleopReplayParams) -> dict[str, 
     else:
         data, attrs, title = load_episode(ctx, params.episode_id)
     server, url = start_viser(ctx.settings.teleop_port_range)
+    ctx.set_live({"url": url, "status": f"replay {title}"})
     ctx.progress(0.0, f"viser {url} | replay {title}", force=True)
     replay = None
     try:
@@ -237,7 +256,9 @@ def run_teleop_replay(ctx: JobContext, params: TeleopReplayParams) -> dict[str, 
                 last_client[0] = time.monotonic()
             elif time.monotonic() - last_client[0] > params.idle_timeout_s:
                 stopper.stop("idle timeout")
-            ctx.progress(0.0, f"viser {url} | replay {title} | step {replay._shown}")
+            status = f"replay {title} | step {replay.shown}"
+            ctx.set_live({"url": url, "status": status})
+            ctx.progress(0.0, f"viser {url} | {status}")
 
         house = _housekeeping(ctx, stopper, beat)
         replay.run(stopper.event.is_set)

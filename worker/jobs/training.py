@@ -9,12 +9,12 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from app.db import session_scope
-from app.job_params import TrainPolicyParams
-from app.models import Policy
-from worker.context import JobCancelled, JobContext, JobInterrupted
+from control.db import session_scope
+from control.job_kinds import TrainPolicyParams
+from control.models import Policy
+from control.policy_config import make_config
 from worker.data.catalog import open_dataset
-from worker.policy.config import make_config
+from worker.jobs.context import JobCancelled, JobContext, JobInterrupted
 
 
 def _fmt_eta(seconds: float | None) -> str:
@@ -44,6 +44,7 @@ def run_train_policy(ctx: JobContext, params: TrainPolicyParams) -> dict[str, An
                 config=cfg.to_dict(),
                 checkpoint_path=None,
                 metrics={"run_dir": str(run_rel), "episodes": len(rows)},
+                world=ds.world,  # evaluations default to the world it learned in
             )
             s.add(policy)
             s.flush()

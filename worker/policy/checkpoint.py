@@ -22,7 +22,7 @@ import torch
 from safetensors.torch import load_file, save_file
 from torch import nn
 
-from worker.policy.config import PolicyConfig
+from control.policy_config import PolicyConfig
 from worker.policy.normalize import LinearNormalizer
 from worker.policy.policy import DiffusionPolicy, ObsActionSpec, SpecMismatch
 

@@ -17,9 +17,10 @@ import torch
 import torch.nn.functional as F  # noqa: N812
 from torch import nn
 
+from control.policy_config import PolicyConfig
+from control.vocab import ACTIONS
 from worker.data.store import is_image_key
 from worker.data.views import EpisodeSource
-from worker.policy.config import PolicyConfig
 from worker.policy.diffusion import NoiseSchedule
 from worker.policy.encoders import ObsEncoder
 from worker.policy.nets import ConditionalUnet1D
@@ -36,13 +37,13 @@ class ObsActionSpec:
 
     lowdim: tuple[tuple[str, int], ...]  # (key, width) in encoder order
     cameras: tuple[tuple[str, tuple[int, int]], ...]  # (key, (H, W)), RGB uint8
-    action_key: str = "actions"
+    action_key: str = ACTIONS
     action_dim: int = 16
 
     @classmethod
     def from_source(cls, source: EpisodeSource, cfg: PolicyConfig) -> ObsActionSpec:
         missing = [k for k in (*cfg.obs.lowdim_keys, *cfg.obs.cameras) if k not in source.keys]
-        if missing or "actions" not in source.keys:
+        if missing or ACTIONS not in source.keys:
             raise SpecMismatch(
                 f"dataset lacks keys {missing or ['actions']} needed by the "
                 f"{cfg.obs.mode}-mode config; it has {source.keys}"
@@ -51,7 +52,7 @@ class ObsActionSpec:
         cams = tuple((k, tuple(source.array(k).shape[1:3])) for k in cfg.obs.cameras)
         if any(is_image_key(k) for k, _ in low):
             raise SpecMismatch("image keys cannot be low-dim observations")
-        return cls(low, cams, "actions", int(source.array("actions").shape[1]))
+        return cls(low, cams, ACTIONS, int(source.array(ACTIONS).shape[1]))
 
     def to_json(self) -> dict[str, Any]:
         d = asdict(self)

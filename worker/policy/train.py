@@ -27,6 +27,8 @@ import numpy as np
 import torch
 from torch.utils.data import DataLoader, Sampler
 
+from control.policy_config import PolicyConfig
+from control.vocab import OBS_BOX_POSE
 from worker.data.sampler import PolicyWindowDataset, WindowSpec, split_episodes
 from worker.data.store import EpisodeStore
 from worker.data.views import EpisodeView
@@ -39,7 +41,6 @@ from worker.policy.checkpoint import (
     restore_optimizer,
     save_checkpoint,
 )
-from worker.policy.config import PolicyConfig
 from worker.policy.ema import EMA
 from worker.policy.normalize import LinearNormalizer
 from worker.policy.policy import DiffusionPolicy, ObsActionSpec, SpecMismatch
@@ -112,7 +113,7 @@ def _episode_views(
 
 # Rotation blocks normalized with one shared scale (see normalize.py): box_pose is
 # position (3) + quaternion xyzw (4).
-SHARED_SCALE_BLOCKS: dict[str, tuple[tuple[int, int], ...]] = {"box_pose": ((3, 7),)}
+SHARED_SCALE_BLOCKS: dict[str, tuple[tuple[int, int], ...]] = {OBS_BOX_POSE: ((3, 7),)}
 
 
 def fit_normalizer(source: EpisodeView, spec: ObsActionSpec) -> LinearNormalizer:
@@ -178,7 +179,7 @@ def train_policy(
     resume: bool = True,
 ) -> TrainResult:
     """Train (or continue training) a DiffusionPolicy on `source`; see the module docstring."""
-    cfg.validate()
+    cfg.check()
     t = cfg.train
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)

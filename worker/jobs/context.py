@@ -9,8 +9,8 @@ from pathlib import Path
 
 from sqlalchemy.orm import Session, sessionmaker
 
-from app.config import Settings
-from app.jobs import JobQueue, LeaseLost
+from control.queue import JobQueue, LeaseLost
+from control.settings import Settings
 
 
 class JobCancelled(Exception):
@@ -36,6 +36,7 @@ class JobContext:
     _last_write: float = 0.0
     _fraction: float = 0.0
     _message: str = ""
+    _live: dict | None = None
 
     @property
     def data_dir(self) -> Path:
@@ -61,10 +62,16 @@ class JobContext:
             self.beat()
         self.check()
 
+    def set_live(self, live: dict) -> None:
+        """What a running job shows (a session's URL, say): written with the next beat."""
+        self._live = dict(live)
+
     def beat(self) -> None:
         """Write progress and extend the lease; record a cancel request."""
         try:
-            reply = self.queue.heartbeat(self.job_id, self.worker_id, self._fraction, self._message)
+            reply = self.queue.heartbeat(
+                self.job_id, self.worker_id, self._fraction, self._message, self._live
+            )
         except LeaseLost:
             # Another worker took over after our lease expired: stop doing duplicate work.
             self.stop_event.set()

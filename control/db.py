@@ -48,6 +48,17 @@ def session_scope(factory: sessionmaker[Session]) -> Iterator[Session]:
         session.close()
 
 
+def schema_present(url: str) -> bool:
+    """Whether the DB at `url` has been migrated (has the jobs table)."""
+    from sqlalchemy import inspect
+
+    engine = make_engine(url)
+    try:
+        return "jobs" in inspect(engine).get_table_names()
+    finally:
+        engine.dispose()
+
+
 def alembic_config(url: str):  # noqa: ANN201 - alembic type imported lazily
     from alembic.config import Config
 

@@ -76,6 +76,8 @@ class Job(Base):
     progress: Mapped[float] = mapped_column(Float, default=0.0)
     message: Mapped[str] = mapped_column(Text, default="")
     result: Mapped[dict[str, Any] | None] = mapped_column(nullable=True)
+    # what a running job shows (e.g. a teleop session's viser URL and status line)
+    live: Mapped[dict[str, Any] | None] = mapped_column(nullable=True)
     error: Mapped[str | None] = mapped_column(Text, nullable=True)
     attempts: Mapped[int] = mapped_column(Integer, default=0)
     max_attempts: Mapped[int] = mapped_column(Integer, default=3)
@@ -108,6 +110,8 @@ class Dataset(Base):
     store_path: Mapped[str | None] = mapped_column(String(500), nullable=True)
     params: Mapped[dict[str, Any]] = mapped_column(default=dict)
     stats: Mapped[dict[str, Any]] = mapped_column(default=dict)
+    # the WorldConfig (control/world.py) its episodes were recorded in
+    world: Mapped[dict[str, Any] | None] = mapped_column(nullable=True)
     created_at: Mapped[dt.datetime] = mapped_column(default=utcnow)
 
     episodes: Mapped[list[Episode]] = relationship(
@@ -161,6 +165,8 @@ class Policy(Base):
     checkpoint_path: Mapped[str | None] = mapped_column(String(500), nullable=True)
     step: Mapped[int] = mapped_column(Integer, default=0)
     metrics: Mapped[dict[str, Any]] = mapped_column(default=dict)
+    # the WorldConfig of its training data: evaluations default to it
+    world: Mapped[dict[str, Any] | None] = mapped_column(nullable=True)
     created_at: Mapped[dt.datetime] = mapped_column(default=utcnow)
 
 
@@ -181,6 +187,8 @@ class EvalRun(Base):
     seed: Mapped[int] = mapped_column(Integer, default=0)
     params: Mapped[dict[str, Any]] = mapped_column(default=dict)
     summary: Mapped[dict[str, Any]] = mapped_column(default=dict)
+    # the WorldConfig the trials ran in
+    world: Mapped[dict[str, Any] | None] = mapped_column(nullable=True)
     created_at: Mapped[dt.datetime] = mapped_column(default=utcnow)
 
     trials: Mapped[list[EvalTrial]] = relationship(

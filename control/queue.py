@@ -15,9 +15,9 @@ from pydantic import ValidationError
 from sqlalchemy import and_, func, or_, select, update
 from sqlalchemy.orm import Session, sessionmaker
 
-from app.db import session_scope
-from app.job_params import JOB_PARAMS
-from app.models import Dataset, EvalRun, Job, JobState, Policy, utcnow
+from control.db import session_scope
+from control.job_kinds import JOB_KINDS
+from control.models import Dataset, EvalRun, Job, JobState, Policy, utcnow
 
 TABLES = {"datasets": Dataset, "policies": Policy, "eval_runs": EvalRun, "jobs": Job}
 
@@ -44,15 +44,15 @@ class JobNotFound(LookupError):
 
 def validate_params(kind: str, params: dict[str, Any]) -> dict[str, Any]:
     """Validate params against the kind's schema; raises UnknownJobKind or ValidationError."""
-    schema = JOB_PARAMS.get(kind)
+    schema = JOB_KINDS.get(kind)
     if schema is None:
-        raise UnknownJobKind(f"unknown job kind {kind!r}; known: {sorted(JOB_PARAMS)}")
+        raise UnknownJobKind(f"unknown job kind {kind!r}; known: {sorted(JOB_KINDS)}")
     return schema.model_validate(params).model_dump(mode="json")
 
 
 def check_references(s: Session, kind: str, params: dict[str, Any]) -> None:
     """Ids in params must exist; a dataset-creating job's name must be free."""
-    schema = JOB_PARAMS[kind]
+    schema = JOB_KINDS[kind]
     for field, table in schema.references.items():
         value = params.get(field)
         if value is None:
@@ -224,8 +224,10 @@ class JobQueue:
         worker_id: str,
         progress: float | None = None,
         message: str | None = None,
+        live: dict[str, Any] | None = None,
     ) -> HeartbeatReply:
-        """Extend the lease and record progress; tells the worker whether to stop."""
+        """Extend the lease and record progress (and the job's live state, e.g. a teleop
+        session's URL); tells the worker whether to stop."""
         now = utcnow()
         values: dict[str, Any] = {
             "lease_expires_at": now + dt.timedelta(seconds=self.lease_seconds),
@@ -235,6 +237,8 @@ class JobQueue:
             values["progress"] = min(max(float(progress), 0.0), 1.0)
         if message is not None:
             values["message"] = message[:2000]
+        if live is not None:
+            values["live"] = live
         with session_scope(self.sessions) as s:
             res = s.execute(
                 update(Job)
@@ -257,6 +261,7 @@ class JobQueue:
             for key, value in values.items():
                 setattr(job, key, value)
             job.finished_at = utcnow()
+            job.live = None  # nothing runs any more
             job.lease_owner = None
             job.lease_expires_at = None
             s.flush()

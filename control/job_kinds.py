@@ -1,0 +1,269 @@
+"""Job kinds, one schema each: the single source of the API's validation, the worker's
+handler registry (`worker/runner.py` maps every kind here to its handler; a test checks the
+two agree) and the CLI verbs (`worker/cli_jobs.py` builds its options from these fields, so
+defaults and help live here once). The web app validates with these models and never imports
+the worker; the worker re-validates with the same models before running a job."""
+
+from __future__ import annotations
+
+from typing import Annotated, Any, ClassVar, Literal
+
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationInfo,
+    field_validator,
+    model_validator,
+)
+
+from control.policy_config import ConfigError, PresetName, make_config
+from control.world import DEFAULT_WORLD, WorldConfig, WorldName, resolve_world, set_fields
+
+
+def cli(*flags: str) -> dict[str, Any]:
+    """Extra short CLI spellings of a field (the long `--field-name` always exists)."""
+    return {"cli": list(flags)}
+
+
+class JobParams(BaseModel):
+    """Base: unknown fields are errors, so a typo in a form is reported, not ignored.
+
+    `references` maps a field to the table its id must exist in; the API checks them so that
+    an unknown id is a 422 naming the field rather than a job that fails later.
+    """
+
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+    kind: ClassVar[str] = ""
+    cli_verb: ClassVar[tuple[str, ...]] = ()  # e.g. ("datasets", "generate"); () = no CLI verb
+    references: ClassVar[dict[str, str]] = {}
+    creates_dataset: ClassVar[bool] = False
+
+
+class NoopParams(JobParams):
+    """Sleep for `seconds`, reporting progress `steps` times; `fail` raises at the end."""
+
+    kind: ClassVar[str] = "noop"
+
+    seconds: float = Field(default=2.0, ge=0, le=3600)
+    steps: int = Field(default=10, ge=1, le=10_000)
+    fail: bool = False
+
+
+class SelftestParams(JobParams):
+    """Import the heavy stack (torch, pinocchio, pybullet, viser) and exercise each once."""
+
+    kind: ClassVar[str] = "selftest"
+
+
+DatasetName = Annotated[
+    str, Field(min_length=1, max_length=200, pattern=r"^[A-Za-z0-9][A-Za-z0-9_.\- ]*$")
+]
+Seed = Annotated[int, Field(ge=0, le=2**31 - 1)]
+
+GRIP_DOC = "finger force limit (N) per finger, set on top of the named world"
+WORLD_SET_DOC = 'world fields set on top of the named world, e.g. {"gripper.pad_friction": 0.8}'
+
+
+class WorldChoice(BaseModel):
+    """A named world (control/world.py) and fields set on top of it."""
+
+    world: WorldName = Field(default=DEFAULT_WORLD, description="named world")
+    grip_force_n: float | None = Field(
+        default=None, ge=5.0, le=50.0, description=GRIP_DOC, json_schema_extra=cli("--grip-force")
+    )
+    world_set: dict[str, Any] = Field(default_factory=dict, description=WORLD_SET_DOC)
+
+    @field_validator("world_set")
+    @classmethod
+    def _world_fields_apply(cls, value: dict[str, Any], info: ValidationInfo) -> dict[str, Any]:
+        resolve_world(info.data.get("world", DEFAULT_WORLD), value)  # ValueError names the key
+        return value
+
+    def resolved_world(self, cameras: dict[str, Any] | None = None) -> WorldConfig:
+        """The world these params choose; `cameras` (CameraWorld fields) adds images."""
+        fields = dict(self.world_set)
+        if self.grip_force_n is not None:
+            fields["gripper.finger_force_n"] = self.grip_force_n
+        for key, value in (cameras or {}).items():
+            fields[f"cameras.{key}"] = value
+        return resolve_world(self.world, fields)
+
+
+class GenerateDemosParams(JobParams, WorldChoice):
+    """Scripted demonstrations from the task distribution into a new `scripted` dataset."""
+
+    kind: ClassVar[str] = "generate_demos"
+    cli_verb: ClassVar[tuple[str, ...]] = ("datasets", "generate")
+    creates_dataset: ClassVar[bool] = True
+
+    name: DatasetName
+    n_episodes: int = Field(default=20, ge=1, le=10_000, json_schema_extra=cli("--n"))
+    seed: Seed = 0
+    distribution: Literal["train", "eval"] = "train"
+    image_size: int = Field(default=96, ge=16, le=512)
+    obs_mode: Literal["state", "image"] = "state"
+    processes: int = Field(default=1, ge=1, le=16)
+
+    def dataset_world(self) -> WorldConfig:
+        """The world stored on the dataset: cameras only when images are recorded."""
+        cams = None
+        if self.obs_mode == "image":
+            cams = {"width": self.image_size, "height": self.image_size}
+        return self.resolved_world(cams)
+
+
+class PerturbDatasetParams(JobParams):
+    """Ornstein-Uhlenbeck perturbation of a dataset's transport phase, regenerated in the
+    source dataset's world (docs/ARCHITECTURE.md)."""
+
+    kind: ClassVar[str] = "perturb_dataset"
+    cli_verb: ClassVar[tuple[str, ...]] = ("datasets", "perturb")
+    references: ClassVar[dict[str, str]] = {"source_dataset_id": "datasets"}
+    creates_dataset: ClassVar[bool] = True
+
+    source_dataset_id: int = Field(ge=1, json_schema_extra=cli("--source"))
+    name: DatasetName
+    eta: float = Field(ge=0.0, le=0.1, description="OU diffusion coefficient")
+    alpha: float = Field(default=0.01, ge=0.0, le=10.0, description="OU mean reversion")
+    seed: Seed = 0
+    max_retries: int = Field(default=5, ge=0, le=50)
+    arm: Literal["both", "left", "right"] = "both"
+
+
+class TrainPolicyParams(JobParams):
+    """Diffusion Policy training on a dataset's included episodes (control/policy_config.py
+    documents the presets; `overrides` are dotted config paths, e.g. {"train.num_steps": 500})."""
+
+    kind: ClassVar[str] = "train_policy"
+    cli_verb: ClassVar[tuple[str, ...]] = ("train",)
+    references: ClassVar[dict[str, str]] = {"dataset_id": "datasets"}
+
+    dataset_id: int = Field(ge=1, json_schema_extra=cli("--dataset"))
+    name: str = Field(default="", max_length=200)
+    preset: PresetName = "smoke"
+    overrides: dict[str, Any] = Field(
+        default_factory=dict,
+        description="config overrides, e.g. train.num_steps=500",
+        json_schema_extra=cli("--set"),
+    )
+
+    @field_validator("overrides")
+    @classmethod
+    def _overrides_apply(cls, value: dict[str, Any], info: ValidationInfo) -> dict[str, Any]:
+        try:
+            make_config(info.data.get("preset", "smoke"), value)
+        except ConfigError as err:
+            raise ValueError(str(err)) from err
+        return value
+
+
+class TeleopSessionParams(JobParams, WorldChoice):
+    """A live teleop session: a viser server on a free port of CLAB_TELEOP_PORT_RANGE."""
+
+    kind: ClassVar[str] = "teleop_session"
+
+    distribution: Literal["train", "eval"] = "train"
+    seed: Seed = 0
+    idle_timeout_s: float = Field(default=900.0, ge=2.0, le=86_400.0)
+    cameras: bool = True
+    camera_hz: float = Field(default=5.0, ge=0.0, le=30.0)
+    image_size: int = Field(default=96, ge=16, le=256)
+    dataset_name: DatasetName = "teleop"
+
+
+class TeleopReplayParams(JobParams):
+    """Replay one stored episode or evaluation trial in a viser view (slider, play, speed)."""
+
+    kind: ClassVar[str] = "teleop_replay"
+
+    episode_id: int | None = Field(default=None, ge=1)
+    trial_id: int | None = Field(default=None, ge=1)
+    idle_timeout_s: float = Field(default=600.0, ge=2.0, le=86_400.0)
+
+    @model_validator(mode="after")
+    def _exactly_one(self) -> TeleopReplayParams:
+        if (self.trial_id is None) == (self.episode_id is None):
+            raise ValueError("give exactly one of episode_id and trial_id")
+        return self
+
+
+class EvaluateParams(JobParams):
+    """Seeded rollouts of a trained policy (policy_id) or the scripted baseline, in the
+    policy's training world unless a world is named."""
+
+    kind: ClassVar[str] = "evaluate"
+    cli_verb: ClassVar[tuple[str, ...]] = ("evaluate",)
+    references: ClassVar[dict[str, str]] = {"policy_id": "policies"}
+
+    policy_id: int | None = Field(default=None, ge=1, json_schema_extra=cli("--policy"))
+    baseline: Literal["scripted"] | None = None
+    n_trials: int = Field(default=20, ge=1, le=2000, json_schema_extra=cli("--trials"))
+    seed: Seed = 0
+    processes: int = Field(default=1, ge=1, le=16)
+    distribution: Literal["eval", "train"] = "eval"
+    max_duration_s: float = Field(default=40.0, gt=0, le=600, json_schema_extra=cli("--time-limit"))
+    num_inference_steps: int | None = Field(
+        default=None, ge=1, le=100, description="DDIM steps (default: the checkpoint's)",
+        json_schema_extra=cli("--inference-steps"),
+    )  # fmt: skip
+    world: WorldName | None = Field(
+        default=None, description="named world; empty: the policy's training world"
+    )
+    grip_force_n: float | None = Field(
+        default=None, ge=5.0, le=50.0, description=GRIP_DOC,
+        json_schema_extra=cli("--grip-force"),
+    )  # fmt: skip
+    world_set: dict[str, Any] = Field(default_factory=dict, description=WORLD_SET_DOC)
+
+    @model_validator(mode="after")
+    def _one_policy(self) -> EvaluateParams:
+        if (self.policy_id is None) == (self.baseline is None):
+            raise ValueError("policy_id: give exactly one of policy_id or baseline")
+        resolve_world(self.world or DEFAULT_WORLD, self.world_set)
+        return self
+
+    def evaluation_world(self, training_world: WorldConfig | None) -> WorldConfig:
+        """The world to evaluate in: the named one, else the policy's training world (else
+        the default), with `grip_force_n` and `world_set` on top; no cameras (the rollout
+        adds the ones its policy consumes)."""
+        fields = dict(self.world_set)
+        if self.grip_force_n is not None:
+            fields["gripper.finger_force_n"] = self.grip_force_n
+        if self.world is not None or training_world is None:
+            base = resolve_world(self.world or DEFAULT_WORLD)
+        else:
+            base = training_world
+        if fields:
+            base = set_fields(base, fields)
+        return base.with_cameras(None)
+
+
+class AnalyzeRunParams(JobParams):
+    """Curvature of the constraint manifold at every held knot of a run, and its statistics."""
+
+    kind: ClassVar[str] = "analyze_run"
+    cli_verb: ClassVar[tuple[str, ...]] = ("analyze",)
+    references: ClassVar[dict[str, str]] = {"run_id": "eval_runs"}
+
+    run_id: int = Field(ge=1, json_schema_extra=cli("--run"))
+    n_boot: int = Field(default=1000, ge=100, le=100_000)
+    n_perm: int = Field(default=999, ge=99, le=100_000)
+    seed: Seed = 0
+    kde_scale: Literal["linear", "log"] = "linear"
+
+
+JOB_KINDS: dict[str, type[JobParams]] = {
+    p.kind: p
+    for p in (
+        NoopParams,
+        SelftestParams,
+        GenerateDemosParams,
+        PerturbDatasetParams,
+        TrainPolicyParams,
+        TeleopSessionParams,
+        TeleopReplayParams,
+        EvaluateParams,
+        AnalyzeRunParams,
+    )
+}
