@@ -18,7 +18,7 @@ def test_example_runs_and_succeeds(capsys):
 def test_render_cli_writes_gif_and_sheet(tmp_path):
     from PIL import Image
 
-    from worker.sim import render_cli
+    from worker.demos import render_cli
 
     res = render_cli.main(["--seed", "4", "--out", str(tmp_path), "--size", "48"])
     gif = Image.open(res["video"])

@@ -12,7 +12,7 @@ LEFT, RIGHT = 0, 1
 
 @pytest.fixture
 def ctx(settings, queue):
-    from worker.context import JobContext
+    from worker.jobs.context import JobContext
 
     return JobContext(0, "test", queue, settings, threading.Event())
 
@@ -20,6 +20,7 @@ def ctx(settings, queue):
 def test_recorded_episode_appears_in_dataset(session, env, ctx, settings):
     from control.db import session_scope
     from control.models import Dataset, Episode
+    from control.world import WORLDS
     from worker.data.store import EpisodeStore
     from worker.jobs.teleop import save_teleop_episode
 
@@ -41,8 +42,10 @@ def test_recorded_episode_appears_in_dataset(session, env, ctx, settings):
     ep = session.record_stop()
     assert not session.status().recording
 
-    ds_id, idx = save_teleop_episode(ctx, "my-teleop", ep, None)
-    ds_id2, idx2 = save_teleop_episode(ctx, "my-teleop", ep, None)  # same dataset, appended
+    ds_id, idx = save_teleop_episode(ctx, "my-teleop", ep, None, WORLDS["tight-9N"])
+    ds_id2, idx2 = save_teleop_episode(
+        ctx, "my-teleop", ep, None, WORLDS["tight-9N"]
+    )  # same dataset, appended
     assert (ds_id2, idx2) == (ds_id, idx + 1)
     with session_scope(ctx.sessions) as s:
         ds = s.get(Dataset, ds_id)

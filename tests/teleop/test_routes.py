@@ -1,5 +1,6 @@
-"""The teleop API over real HTTP: sessions list with the URL parsed from the job message,
-replay jobs are reused per episode, unknown episodes are 422/404."""
+"""The teleop API over real HTTP: sessions list with the URL and status from the job's `live`
+column (never from its message), replay jobs are reused per episode, unknown episodes are
+422/404."""
 
 from __future__ import annotations
 
@@ -20,13 +21,17 @@ def _episode(settings) -> int:
         return ep.id
 
 
-def test_sessions_list_parses_url(live_app, queue):
+def test_sessions_list_reads_live_state(live_app, queue):
     job = queue.enqueue("teleop_session", {})
     assert queue.claim("w", kinds=["teleop_session"]).id == job.id
-    queue.heartbeat(job.id, "w", 0.0, "viser http://127.0.0.1:8081/ | ok | unlocked")
+    queue.heartbeat(job.id, "w", 0.0, "viser http://127.0.0.1:9999/ | stale message")
+    rows = httpx.get(f"{live_app.url}/api/teleop/sessions").json()
+    assert [(r["url"], r["status"]) for r in rows] == [(None, "")]  # the message is not parsed
+    live = {"url": "http://127.0.0.1:8081", "status": "ok · unlocked", "clients": 1}
+    queue.heartbeat(job.id, "w", 0.0, "running", live=live)
     rows = httpx.get(f"{live_app.url}/api/teleop/sessions").json()
     assert [(r["job"]["id"], r["url"], r["status"]) for r in rows] == [
-        (job.id, "http://127.0.0.1:8081/", "ok | unlocked")
+        (job.id, "http://127.0.0.1:8081", "ok · unlocked | clients 1")
     ]
     assert httpx.get(f"{live_app.url}/api/teleop/sessions?kind=nope").status_code == 422
     assert httpx.get(f"{live_app.url}/api/teleop/sessions/{job.id}").json()["url"]
@@ -43,7 +48,7 @@ def test_replay_is_reused_per_episode_and_page_renders(live_app, settings):
     assert bad.status_code == 422 and bad.json()["detail"][0]["loc"] == ["body", "episode_id"]
     page = httpx.get(f"{live_app.url}/replay/episodes/{eid}")
     assert page.status_code == 200 and "replay-frame" in page.text
-    assert "t · episode 0" in page.text and f'{{"episode_id": {eid}}}' in page.text
+    assert "t · episode 0" in page.text and f'data-episode-id="{eid}"' in page.text
     assert httpx.get(f"{live_app.url}/replay/episodes/{eid + 99}").status_code == 404
     assert "teleop-frame" in httpx.get(f"{live_app.url}/teleop").text
 
@@ -66,5 +71,5 @@ def test_trial_replay_route(live_app, settings):
     assert both.status_code == 422
     page = httpx.get(f"{live_app.url}/replay/trials/{tid}")
     assert (
-        page.status_code == 200 and "trial 0" in page.text and f'{{"trial_id": {tid}}}' in page.text
+        page.status_code == 200 and "trial 0" in page.text and f'data-trial-id="{tid}"' in page.text
     )

@@ -1,5 +1,5 @@
 """The GUI's callbacks fire from a real websocket client (what the browser sends) and reach
-the session: a gizmo drag moves the target (PITFALLS: viser gizmos once stopped sending
+the session: a gizmo drag moves the target (docs/pitfalls.md: viser gizmos once stopped sending
 updates), the lock checkbox engages the lock, the elbow slider sets psi."""
 
 from __future__ import annotations
@@ -49,14 +49,14 @@ def test_lock_checkbox_and_slider_through_gui(ui, session):
     client.set_gui(ui_.control._impl.uuid, "right")
     wait_until(lambda: ui_.control.value == "right", timeout=10, what="dropdown update")
     client.set_gui(ui_.lock._impl.uuid, True)
-    wait_until(lambda: session._intent.lock, timeout=10, what="lock callback")
+    wait_until(lambda: session.lock_requested, timeout=10, what="lock callback")
     session.step()
     st = session.status()
     assert st.locked and st.control_arm == RIGHT
     ui_.refresh()
     assert "locked" in ui_.status.content and ui_.gizmos[LEFT].disable_axes
     client.set_gui(ui_.sliders[LEFT]._impl.uuid, 40.0)
-    wait_until(lambda: math.isclose(session._intent.psi[LEFT], math.radians(40.0)),
+    wait_until(lambda: math.isclose(session.intent().psi[LEFT], math.radians(40.0)),
                timeout=10, what="slider callback")  # fmt: skip
 
 

@@ -18,14 +18,17 @@ import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
+from control.vocab import OUTCOMES, Outcome
+from control.world import DEFAULT_WORLD, WORLDS
+
 
 def run_seeds(args: tuple[list[int], str, float, float, str | None]) -> list[dict]:
     from worker.demos.expert import Demonstrator, ExpertConfig
-    from worker.sim.env import BimanualBoxEnv, EnvConfig
     from worker.sim.scene import BoxPose2D
+    from worker.sim.world import make_env
 
     seeds, distribution, stretch, yaw, fixed = args
-    env = BimanualBoxEnv(EnvConfig(cameras=None))
+    env = make_env(WORLDS[DEFAULT_WORLD], images=False)
     demo = Demonstrator(env, ExpertConfig(images=False))
     box = None if fixed is None else BoxPose2D(*json.loads(fixed))
     rows = []
@@ -49,7 +52,7 @@ def summarize(rows: list[dict]) -> str:
     n = len(rows)
     c = collections.Counter(r["outcome"] for r in rows)
     lines = ["| outcome | count | share |", "|---|---|---|"]
-    for k in ("I", "II", "III", "IV"):
+    for k in OUTCOMES:
         lines.append(f"| {k} | {c[k]} | {c[k] / n:.1%} |")
     pushed = sum(r["pushed"] for r in rows)
     lines.append(f"\nepisodes: {n}; with a push phase: {pushed} ({pushed / n:.1%})")
@@ -63,7 +66,7 @@ def summarize(rows: list[dict]) -> str:
     cpu = sum(r["cpu_s"] for r in rows)
     lines.append(f"simulated {sim:.0f} s in {cpu:.0f} CPU s (state only)")
     for r in rows:
-        if r["outcome"] != "I":
+        if r["outcome"] != Outcome.FULL_SUCCESS.roman:
             b = r["box_start"]
             lines.append(
                 f"- seed {r['seed']}: {r['outcome']} ({r['reason']}); box "

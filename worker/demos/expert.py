@@ -16,48 +16,18 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from worker.demos.execute import Executor, ik_dry_run
+from worker.data.episode import Episode
 from worker.demos.plan import PlanConfig, needs_push, next_strokes, plan_pick_place, plan_stroke
-from worker.demos.stream import StreamBuilder, TeleopStream
+from worker.demos.stream import StreamBuilder
+from worker.episode.commander import ARM_SLICE, ARMS, Commander
+from worker.episode.loop import EpisodeLoop
+from worker.episode.recorder import Recorder
+from worker.episode.robot import SimRobot
+from worker.episode.sources import StreamSource
 from worker.robot.kinematics import fk_world
+from worker.robot.sew import psi
 from worker.sim.env import BimanualBoxEnv
 from worker.sim.scene import BoxPose2D
-
-
-@dataclass
-class Episode:
-    """One recorded demonstration.
-
-    data (policy rate, T samples at t = k / policy_hz; key -> array):
-      actions (T, 16) float64   [q_left(7), q_right(7), grip_left, grip_right]; action k is the
-                                command in force at t_{k+1} (absolute joint targets, rad; grip
-                                0 open .. 1 closed)
-      joints (T, 14) float64    measured joint angles at t_k
-      prev_grip (T, 2) float64  gripper command in force at t_k
-      box_pose (T, 7) float64   x y z qx qy qz qw of the box centre in W at t_k
-      cam_front, cam_side, cam_wrist_left, cam_wrist_right (T, H, W, 3) uint8 (if rendered)
-      teleop_p_WG (T, 2, 3), teleop_quat_WG (T, 2, 4) xyzw, teleop_psi (T, 2),
-      teleop_lock (T,) bool, teleop_control_arm (T,) int8, teleop_grip (T, 2)
-                                the teleop command of the tick that starts at t_k
-    stream (teleop rate, N ticks): t (N,), p_WG (N, 2, 3), quat_WG (N, 2, 4), psi (N, 2),
-      lock (N,), control_arm (N,), grip (N, 2), q_cmd (N, 14) joint commands from IK/lock,
-      phase (N,) str
-    attrs (JSON-able): seed, distribution, box_start {x, y, theta}, box_after_push, pushed,
-      push_strokes, outcome {outcome: I..IV, reason, t_lift, t_placed, t_contact_lost},
-      lock_intervals [[t_on, t_off], ...] (s), control_arm, policy_hz, teleop_hz, duration,
-      ik_failures, lock_holds, failures_by_phase {"phase:arm:STATUS": count},
-      cmd_lock_error_max {pos, rot} (FK of the commanded joints vs the latch, every locked
-      tick), meas_lock_error {pos_max, rot_max, pos_mean, rot_mean} (simulated tool frames vs
-      the latch, 10 Hz while locked)
-    """
-
-    data: dict[str, np.ndarray]
-    stream: dict[str, np.ndarray]
-    attrs: dict = field(default_factory=dict)
-
-    @property
-    def outcome(self) -> str:
-        return self.attrs["outcome"]["outcome"]
 
 
 @dataclass(frozen=True)
@@ -70,21 +40,11 @@ class ExpertConfig:
 
 def builder_at(q14: np.ndarray, t0: float, cfg: ExpertConfig) -> StreamBuilder:
     """A stream builder that starts from the tool poses and psi of the command q14."""
-    Xl, Xr = fk_world(q14)
-    p = np.stack([Xl[:3, 3], Xr[:3, 3]])
-    yaw = np.array([math.atan2(X[1, 0], X[0, 0]) for X in (Xl, Xr)])
-    from worker.robot.sew import psi
-
-    ps = np.array([psi(q14[:7]), psi(q14[7:])])
+    X = fk_world(q14)
+    p = np.stack([X[a][:3, 3] for a in ARMS])
+    yaw = np.array([math.atan2(X[a][1, 0], X[a][0, 0]) for a in ARMS])
+    ps = np.array([psi(q14[ARM_SLICE[a]]) for a in ARMS])
     return StreamBuilder(p, yaw, ps, t0, cfg.plan.teleop_hz)
-
-
-def _box_xyth(pose7: np.ndarray) -> tuple[float, float, float]:
-    x, y, _, qx, qy, qz, qw = pose7
-    th = math.atan2(2 * (qw * qz + qx * qy), 1 - 2 * (qy * qy + qz * qz))
-    # the box is symmetric under a half turn: report the yaw in (-pi/2, pi/2]
-    th = math.remainder(th, math.pi)
-    return float(x), float(y), th
 
 
 class Demonstrator:
@@ -106,79 +66,55 @@ class Demonstrator:
         env = self.env
         env.reset(seed=seed, distribution=distribution, box=box)
         rng = np.random.default_rng([seed, 7919])
-        ex = Executor(env, cfg.policy_hz, cfg.plan.teleop_hz, images=cfg.images)
+        robot = SimRobot(env)
+        tick_s = 1.0 / cfg.plan.teleop_hz
+        loop = EpisodeLoop(robot, Commander(robot.command, tick_s), tick_s)
+        loop.start_recording(Recorder(robot, cfg.policy_hz, cfg.plan.teleop_hz, cfg.images))
         start = env.box_start
         strokes: list[str] = []
-        obs_box = _box_xyth(env.scene.box_pose())
+        obs_box = BoxPose2D.from_pose7(env.scene.box_pose()).xyth
         pushed = needs_push(obs_box, cfg.plan)
         while needs_push(obs_box, cfg.plan) and len(strokes) < cfg.max_strokes:
-            stream = self._feasible_stroke(ex, obs_box, rng)
+            stream = self._feasible_stroke(loop.commander, obs_box, rng)
             if stream is None:
                 break
-            ex.run(stream)
+            loop.run(StreamSource(stream))
             strokes.append(str(stream.phase[-1]).split("_")[1])
-            obs_box = _box_xyth(env.scene.box_pose())
-        stream = self._pick_place_stream(ex, obs_box, rng, offset)
-        ex.run(stream if edit is None else edit(stream))
-        ex.finish()
-        return self._episode(ex, seed, distribution, start, obs_box, pushed, strokes)
+            obs_box = BoxPose2D.from_pose7(env.scene.box_pose()).xyth
+        stream = self._pick_place_stream(loop.commander, obs_box, rng, offset)
+        loop.run(StreamSource(stream if edit is None else edit(stream)))
+        rec = loop.stop_recording()
+        return rec.episode({
+            "seed": int(seed),
+            "distribution": distribution,
+            "box_start": {"x": start.x, "y": start.y, "theta": start.theta},
+            "box_after_push": dict(zip(("x", "y", "theta"), obs_box, strict=True)),
+            "pushed": bool(pushed),
+            "push_strokes": strokes,
+            "failures_by_phase": dict(rec.failures_by_phase),
+        })  # fmt: skip
 
-    def _pick_place_stream(self, ex: Executor, box, rng: np.random.Generator, offset):
+    def _pick_place_stream(self, cmd: Commander, box, rng: np.random.Generator, offset):
         """Plan with tower-clearing elbows; if the IK cannot follow that plan (dry run), plan
         again with the default elbows from the same random state and keep the better one."""
         cfg = self.config
         t0 = self.env.command_time
         rng_b = copy.deepcopy(rng)
-        s = plan_pick_place(builder_at(ex.q, t0, cfg), box, rng, cfg.plan, offset)
-        fails = ik_dry_run(s, ex.q, ex.ik)
+        s = plan_pick_place(builder_at(cmd.q, t0, cfg), box, rng, cfg.plan, offset)
+        fails = cmd.dry_run(s)
         if fails == 0:
             return s
-        s_b = plan_pick_place(builder_at(ex.q, t0, cfg), box, rng_b, cfg.plan, offset, False)
-        return s_b if ik_dry_run(s_b, ex.q, ex.ik) < fails else s
+        s_b = plan_pick_place(builder_at(cmd.q, t0, cfg), box, rng_b, cfg.plan, offset, False)
+        return s_b if cmd.dry_run(s_b) < fails else s
 
-    def _feasible_stroke(self, ex: Executor, box, rng: np.random.Generator):
+    def _feasible_stroke(self, cmd: Commander, box, rng: np.random.Generator):
         """First candidate stroke whose plan the IK can follow (dry run); None if none can:
         a stroke the arm cannot follow would shove the box somewhere unplanned."""
         cfg = self.config
         for stroke in next_strokes(box, rng, cfg.plan):
             stream = plan_stroke(
-                builder_at(ex.q, self.env.command_time, cfg), stroke, rng, cfg.plan
+                builder_at(cmd.q, self.env.command_time, cfg), stroke, rng, cfg.plan
             )
-            if ik_dry_run(stream, ex.q, ex.ik) == 0:
+            if cmd.dry_run(stream) == 0:
                 return stream
         return None
-
-    def _episode(self, ex: Executor, seed, distribution, start, after, pushed, strokes):
-        env, rec, cfg = self.env, ex.rec, self.config
-        data = {k: np.asarray(v) for k, v in rec.obs.items()}
-        data["actions"] = np.asarray(rec.actions)
-        stream = TeleopStream.concat(rec.streams)
-        st = stream.arrays()
-        st["q_cmd"] = np.asarray(rec.q_cmd)
-        st["phase"] = stream.phase.astype(str)
-        # teleop command at the start of each 10 Hz window
-        T = len(data["joints"])
-        idx = np.minimum(
-            np.searchsorted(st["t"], np.arange(T) / cfg.policy_hz + 1e-9), len(st["t"]) - 1
-        )
-        for k in ("p_WG", "quat_WG", "psi", "lock", "control_arm", "grip"):
-            data[f"teleop_{k}"] = st[k][idx]
-        verdict = env.verdict()
-        ctrl = stream.control_arm[stream.lock]
-        attrs = {
-            "seed": int(seed),
-            "distribution": distribution,
-            "box_start": {"x": start.x, "y": start.y, "theta": start.theta},
-            "box_after_push": dict(zip(("x", "y", "theta"), after, strict=True)),
-            "pushed": bool(pushed),
-            "push_strokes": strokes,
-            "outcome": verdict.to_dict(),
-            "lock_intervals": [[float(a), float(b)] for a, b in rec.lock_intervals],
-            "control_arm": int(ctrl[0]) if len(ctrl) else None,
-            "policy_hz": cfg.policy_hz,
-            "teleop_hz": cfg.plan.teleop_hz,
-            "duration": float(env.time),
-            "failures_by_phase": dict(rec.failures_by_phase),
-            **rec.lock_error_attrs(),
-        }
-        return Episode(data, st, attrs)

@@ -11,9 +11,10 @@ Which arm: `arm="both"` (the default) gives each arm its own independent process
 noisy pose through the analytic IK (nearest branch, same psi as the source), so the grippers'
 relative pose drifts by the noise — the constraint violation the study measures.
 
-Replay: the source episode's teleop-rate joint commands `q_cmd` are replayed through the
-simulation from the same reset; a tick whose noise is exactly zero keeps its recorded
-command bit for bit, so eta = 0 reproduces the source episode exactly. Only successful
+Replay: the source episode's teleop-rate joint commands `q_cmd`, perturbed, are replayed as a
+joint-command source through the episode loop (worker.episode) from the same reset; a tick
+whose noise is exactly zero keeps its recorded command bit for bit, so eta = 0 reproduces the
+source episode exactly. Only successful
 regenerations (outcome I) are kept; a failed one is retried with a new noise draw, up to
 `max_retries` times, then dropped and reported.
 """
@@ -25,13 +26,17 @@ from typing import Any
 
 import numpy as np
 
-from worker.robot import model
-from worker.robot.geometry import inverse, so3_exp
-from worker.robot.ik import SewIK
+from control.vocab import ARM_NAMES, LEFT, RIGHT, TELEOP_PREFIX
+from worker.episode.commander import ARM_SLICE, Commander
+from worker.episode.loop import EpisodeLoop
+from worker.episode.recorder import Recorder
+from worker.episode.robot import SimRobot
+from worker.episode.sources import JointCommandSource
+from worker.robot.geometry import so3_exp
 from worker.robot.kinematics import fk_world_batch
 from worker.robot.sew import psi as sew_psi
-
-MAX_STEP = 0.3  # rad per teleop tick, as in the demonstrator
+from worker.sim.env import BimanualBoxEnv
+from worker.sim.scene import BoxPose2D
 
 
 def ou_path(n: int, dt: float, alpha: float, eta: float, active: np.ndarray, rng) -> np.ndarray:
@@ -77,10 +82,9 @@ def perturb_commands(
     if not np.any(Z):
         return PerturbedCommands(out, Z, 0)
     X_W = fk_world_batch(q_cmd)  # (left (n,4,4), right (n,4,4))
-    ik = (SewIK(), SewIK())
+    cmd = Commander(q_cmd[0], dt)  # its per-arm IK, for the noisy targets
     for a in arms:
-        sl = slice(7 * a, 7 * a + 7)
-        X_BW = inverse(model.X_WB[a])
+        sl = ARM_SLICE[a]
         q_prev = q_cmd[0, sl].copy()
         for k in range(n):
             z = Z[k, a]
@@ -91,45 +95,42 @@ def perturb_commands(
             X = X_W[a][k].copy()
             X[:3, :3] = so3_exp(z[3:]) @ X[:3, :3]
             X[:3, 3] = X[:3, 3] + z[:3]
-            r = ik[a].ik_nearest(X_BW @ X, sew_psi(q_cmd[k, sl]), q_prev, MAX_STEP)
-            if r.ok:
-                out[k, sl] = r.q
-            else:
+            st, q = cmd.solve_arm(a, X, sew_psi(q_cmd[k, sl]), q_prev)
+            if st:
                 failures += 1
                 out[k, sl] = q_prev
+            else:
+                out[k, sl] = q
             q_prev = out[k, sl]
     return PerturbedCommands(out, Z, failures)
 
 
-def replay_commands(env, box_start, q_cmd, grip, teleop_dt, policy_hz, images):  # noqa: ANN001
-    """Drive the env with recorded joint + gripper commands from a fresh reset; record at the
-    policy rate with the demonstrator's convention (obs o_k at t_k; action a_k = command in
-    force at t_{k+1})."""
+def replay_commands(
+    env: BimanualBoxEnv,
+    box_start: BoxPose2D,
+    q_cmd: np.ndarray,
+    grip: np.ndarray,
+    teleop_hz: float,
+    policy_hz: float,
+    images: bool,
+) -> tuple[dict[str, np.ndarray], dict]:
+    """Drive the env with joint + gripper commands from a fresh reset through the episode loop;
+    (policy-rate data without the teleop_* channels, outcome)."""
     env.reset(box=box_start)
-    obs: dict[str, list] = {}
-    actions: list[np.ndarray] = []
-    next_t = env.time
-    dt = 1.0 / policy_hz
-    for k in range(len(q_cmd)):
-        if env.time >= next_t - 1e-9:
-            if obs:
-                actions.append(env.command)
-            for key, v in env.observe(images=images).items():
-                obs.setdefault(key, []).append(v)
-            next_t += dt
-        env.apply(np.concatenate([q_cmd[k], grip[k]]), teleop_dt)
-    if len(actions) < len(obs["joints"]):
-        actions.append(env.command)
-    data = {k: np.asarray(v) for k, v in obs.items()}
-    data["actions"] = np.asarray(actions)
-    return data, env.verdict()
+    robot = SimRobot(env)
+    tick_s = 1.0 / teleop_hz
+    loop = EpisodeLoop(robot, Commander(robot.command, tick_s), tick_s)
+    loop.start_recording(Recorder(robot, policy_hz, teleop_hz, images))
+    loop.run(JointCommandSource(q_cmd, grip))
+    ep = loop.stop_recording().episode()
+    return ep.data, ep.attrs["outcome"]
 
 
-ARMS = {"left": (model.LEFT,), "right": (model.RIGHT,), "both": (model.LEFT, model.RIGHT)}
+ARMS = {ARM_NAMES[LEFT]: (LEFT,), ARM_NAMES[RIGHT]: (RIGHT,), "both": (LEFT, RIGHT)}
 
 
 def regenerate(
-    env,  # noqa: ANN001 - BimanualBoxEnv
+    env: BimanualBoxEnv,
     source_data: dict[str, np.ndarray],
     stream: dict[str, np.ndarray],
     attrs: dict[str, Any],
@@ -140,24 +141,22 @@ def regenerate(
     images: bool,
 ) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray], dict[str, Any]]:
     """One perturbed regeneration of a source episode: (data, stream, attrs)."""
-    from worker.sim.scene import BoxPose2D
-
     teleop_hz = float(attrs.get("teleop_hz", 100.0))
     policy_hz = float(attrs.get("policy_hz", 10.0))
     transport = np.asarray(stream["lock"], dtype=bool)
     pert = perturb_commands(stream["q_cmd"], transport, ARMS[arm], eta, alpha, 1.0 / teleop_hz, rng)
     box = BoxPose2D(**attrs["box_start"])
-    data, verdict = replay_commands(
-        env, box, pert.q_cmd, stream["grip"], 1.0 / teleop_hz, policy_hz, images
+    data, outcome = replay_commands(
+        env, box, pert.q_cmd, stream["grip"], teleop_hz, policy_hz, images
     )
     # The teleop_* channels keep the source's timing; transport stays marked by teleop_lock.
     for key, value in source_data.items():
-        if key.startswith("teleop_"):
+        if key.startswith(TELEOP_PREFIX):
             data[key] = value
     new_stream = {**stream, "q_cmd": pert.q_cmd, "ou_Z": pert.Z.reshape(len(pert.Z), 12)}
     new_attrs = {
         **attrs,
-        "outcome": verdict.to_dict(),
+        "outcome": outcome,
         "perturbation": {"eta": eta, "alpha": alpha, "arm": arm, "dt": 1.0 / teleop_hz,
                          "ik_failures": pert.ik_failures},
     }  # fmt: skip

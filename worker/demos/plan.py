@@ -13,7 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from worker.demos.stream import StreamBuilder, TeleopStream, top_down
+from worker.demos.stream import StreamBuilder, top_down
+from worker.episode.stream import TeleopStream
 from worker.robot import model
 from worker.robot.geometry import inverse
 from worker.robot.ik import SewIK

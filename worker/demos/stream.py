@@ -1,10 +1,4 @@
-"""Teleop command stream: what a teleoperator (or the scripted expert) sends at the teleop rate.
-
-Per tick k (at `t[k]`, teleop rate 100 Hz): an end-effector target X_WG per arm (top-down tool
-frame G, worker.robot.model), the SEW angle psi per arm, the transform-lock flag with its
-control arm, and the gripper command per arm (0 open .. 1 closed). While `lock[k]` is True
-the subordinate arm's target is ignored by the executor: the TransformLock derives it from the
-control arm's target and the relative pose frozen when the lock engaged.
+"""Writing teleop streams (`worker.episode.stream.TeleopStream`) for the scripted expert.
 
 `StreamBuilder` writes streams from waypoints with minimum-jerk timing; everything planned is
 top-down with a yaw, which keeps the plan readable (`top_down`).
@@ -13,11 +7,11 @@ top-down with a yaw, which keeps the plan readable (`top_down`).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 
-from worker.robot.geometry import matrix_to_quat_xyzw
+from control.vocab import LEFT, RIGHT
+from worker.episode.stream import TeleopStream
 
 
 def top_down(p: np.ndarray, yaw: float) -> np.ndarray:
@@ -33,41 +27,6 @@ def min_jerk(s: np.ndarray) -> np.ndarray:
     return s * s * s * (10.0 - 15.0 * s + 6.0 * s * s)
 
 
-@dataclass
-class TeleopStream:
-    """Arrays over N ticks: t (N,), X_WG (N, 2, 4, 4), psi (N, 2), lock (N,) bool,
-    control_arm (N,) int (0 left, 1 right; meaningful while locked), grip (N, 2), phase (N,) str.
-    """
-
-    t: np.ndarray
-    X_WG: np.ndarray
-    psi: np.ndarray
-    lock: np.ndarray
-    control_arm: np.ndarray
-    grip: np.ndarray
-    phase: np.ndarray
-
-    def __len__(self) -> int:
-        return len(self.t)
-
-    def arrays(self) -> dict[str, np.ndarray]:
-        """Storage form: positions and (x, y, z, w) quaternions instead of 4x4 matrices."""
-        return {
-            "t": self.t,
-            "p_WG": self.X_WG[:, :, :3, 3].copy(),
-            "quat_WG": matrix_to_quat_xyzw(self.X_WG[:, :, :3, :3]),
-            "psi": self.psi,
-            "lock": self.lock,
-            "control_arm": self.control_arm,
-            "grip": self.grip,
-        }
-
-    @staticmethod
-    def concat(parts: list[TeleopStream]) -> TeleopStream:
-        fields = ("t", "X_WG", "psi", "lock", "control_arm", "grip", "phase")
-        return TeleopStream(*(np.concatenate([getattr(p, f) for p in parts]) for f in fields))
-
-
 class StreamBuilder:
     """Appends ticks; state = per-arm (position, yaw), psi, grip, lock. Moves are min-jerk."""
 
@@ -77,14 +36,14 @@ class StreamBuilder:
         self.psi = np.array(psi, dtype=float).reshape(2)
         self.grip = np.zeros(2)
         self.lock = False
-        self.control_arm = 0
+        self.control_arm = LEFT
         self.dt = 1.0 / hz
         self.t = t0
         self._rows: list[tuple] = []
 
     def _emit(self, p: np.ndarray, yaw: np.ndarray, psi: np.ndarray, grip: np.ndarray, phase: str):
         self.t += self.dt
-        X = np.stack([top_down(p[a], float(yaw[a])) for a in (0, 1)])
+        X = np.stack([top_down(p[a], float(yaw[a])) for a in (LEFT, RIGHT)])
         self._rows.append((self.t, X, psi.copy(), self.lock, self.control_arm, grip.copy(), phase))
 
     def move(self, p1, yaw1, duration: float, phase: str, psi1=None, grip1=None) -> None:
@@ -132,7 +91,7 @@ class StreamBuilder:
     def hold(self, duration: float, phase: str, grip1=None) -> None:
         self.move(self.p, self.yaw, duration, phase, grip1=grip1)
 
-    def set_lock(self, on: bool, control_arm: int = 0) -> None:
+    def set_lock(self, on: bool, control_arm: int = LEFT) -> None:
         self.lock = on
         self.control_arm = control_arm
 

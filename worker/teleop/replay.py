@@ -17,6 +17,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from control.vocab import ACTIONS, OBS_BOX_POSE, OBS_JOINTS, OBS_PREV_GRIP, TELEOP_LOCK
 from worker.robot.geometry import pose_error
 from worker.robot.kinematics import X_LR_batch, fk_world_batch
 from worker.sim import gripper
@@ -31,10 +32,10 @@ def trial_replay_data(arrays: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
     """An evaluation trial's arrays (record.py) in the replay's terms."""
     cmd = np.asarray(arrays["command"], dtype=float)
     out = {
-        "joints": np.asarray(arrays["joints"], dtype=float),
-        "prev_grip": cmd[:, 14:16],
-        "box_pose": np.asarray(arrays["box_pose"], dtype=float),
-        "actions": cmd,
+        OBS_JOINTS: np.asarray(arrays["joints"], dtype=float),
+        OBS_PREV_GRIP: cmd[:, 14:16],
+        OBS_BOX_POSE: np.asarray(arrays["box_pose"], dtype=float),
+        ACTIONS: cmd,
     }
     if "opening" in arrays:  # opening = 2 x the finger joint value
         out["fingers"] = np.repeat(np.asarray(arrays["opening"], dtype=float)[:, :, None] / 2, 2, 2)
@@ -57,7 +58,7 @@ class EpisodeReplay:
         self.server = server
         self.data = data
         self.hz = float(attrs.get("policy_hz", 10.0))
-        self.T = len(data["joints"])
+        self.T = len(data[OBS_JOINTS])
         self.scene = Scene()
         s = self.scene
         self.mirror = SceneMirror(s.client, server, [s.table, s.shelf, s.box, *s.arms])
@@ -77,15 +78,15 @@ class EpisodeReplay:
         self.show(0)
 
     def _draw_paths(self, data: dict[str, np.ndarray]) -> None:
-        q = np.asarray(data["joints"], dtype=float)
+        q = np.asarray(data[OBS_JOINTS], dtype=float)
         if len(q) < 2:
             return
         Xl, Xr = fk_world_batch(q)
-        lock = np.asarray(data.get("teleop_lock", np.zeros(len(q), bool)), dtype=bool)
+        lock = np.asarray(data.get(TELEOP_LOCK, np.zeros(len(q), bool)), dtype=bool)
         err = np.zeros(len(q))
         if lock.any():
             i0 = int(np.argmax(lock))
-            X = X_LR_batch(np.asarray(data["actions"])[:, :14])
+            X = X_LR_batch(np.asarray(data[ACTIONS])[:, :14])
             err[lock] = pose_error(np.broadcast_to(X[i0], X[lock].shape), X[lock])[0]
         seg_c = error_colours(np.maximum(err[:-1], err[1:]))
         for name, X in (("left", Xl), ("right", Xr)):
@@ -128,8 +129,8 @@ class EpisodeReplay:
         """Place robots, fingers and box at step k and send it."""
         k = int(min(max(k, 0), self.T - 1))
         c, s, d = self.scene.client, self.scene, self.data
-        q = d["joints"][k]
-        grip = d["prev_grip"][k] if "prev_grip" in d else np.zeros(2)
+        q = d[OBS_JOINTS][k]
+        grip = d[OBS_PREV_GRIP][k] if OBS_PREV_GRIP in d else np.zeros(2)
         for a, arm in enumerate(s.arms):
             for j in ARM_JOINTS:
                 c.resetJointState(arm, j, float(q[7 * a + j]))
@@ -138,8 +139,8 @@ class EpisodeReplay:
                 c.resetJointState(
                     arm, j, float(d["fingers"][k, a, i]) if "fingers" in d else opening
                 )
-        if "box_pose" in d:
-            b = d["box_pose"][k]
+        if OBS_BOX_POSE in d:
+            b = d[OBS_BOX_POSE][k]
             c.resetBasePositionAndOrientation(s.box, tuple(b[:3]), tuple(b[3:]))
         self.mirror.update()
         if self.chunk_paths:
@@ -151,6 +152,11 @@ class EpisodeReplay:
             h.image = d[name][k]
         self.time_md.content = f"t = {k / self.hz:.2f} s · step {k}/{self.T - 1}"
         self._shown = k
+
+    @property
+    def shown(self) -> int:
+        """The step on screen (-1 before the first show)."""
+        return self._shown
 
     def tick(self, dt: float) -> None:
         """Advance the clock while playing; follow the slider otherwise."""

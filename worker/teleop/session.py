@@ -1,13 +1,11 @@
-"""Live teleoperation: the control API that the GUI handlers call, and the real-time loop.
+"""Live teleoperation: the control API that the GUI handlers call, and the real-time thread.
 
 The operator's intent (a target pose X_WG and an elbow angle psi per arm, grippers, the lock
-and its control arm) is written by `set_*` from any thread. Each control tick (`step`, 100 Hz)
-walks the commanded references toward the intent at bounded rates (so a big gizmo jump or a
-slider throw never exceeds the IK's per-tick jump guard), solves SEW IK per arm, or the
-TransformLock when locked (the subordinate follows the control arm's solved pose), and runs
-the simulation for one tick with the joint command. An infeasible reference holds that arm
-(both arms when locked) at its last valid configuration and is reported in `status()`; the
-reference restarts from the held pose, so the arm resumes once the target is reachable again.
+and its control arm) is written by `set_*` from any thread into a `LiveSource`. Each control
+tick (`step`, 100 Hz) is one tick of the episode loop (worker.episode): rate-limited references
+toward the intent, SEW IK per arm or the TransformLock when locked, the recorder when
+recording, and the simulation for one tick. An infeasible reference holds that arm (both arms
+when locked) at its last valid configuration and is reported in `status()`.
 
 Everything that touches PyBullet runs on the loop thread: calls that need it (box reset,
 recording start/stop) are queued to the loop when one is running, else run inline (tests).
@@ -26,18 +24,19 @@ from typing import Any
 
 import numpy as np
 
-from worker.demos.expert import Episode
-from worker.robot import fastse3, model
-from worker.robot.ik import IKStatus, SewIK, reason
-from worker.robot.kinematics import X_LR, fk_world
-from worker.robot.lock import LockConfig, TransformLock
-from worker.robot.sew import psi as psi_of
+from control.vocab import ARM_NAMES, OBS_BOX_POSE
+from worker.data.episode import Episode
+from worker.episode.commander import Commander
+from worker.episode.live import LiveSource, OperatorIntent, RateLimits
+from worker.episode.loop import EpisodeLoop
+from worker.episode.recorder import Recorder
+from worker.episode.robot import SimRobot
+from worker.robot import fastse3
+from worker.robot.geometry import quat_xyzw_yaw
+from worker.robot.kinematics import fk_world
 from worker.sim.env import BimanualBoxEnv
 from worker.sim.scene import BoxPose2D
-from worker.teleop.recorder import EpisodeRecorder, TickRow
 
-ARM_NAMES = ("left", "right")
-MAX_STEP = 0.3  # rad per tick: the executor's jump guard
 MAX_LAG = 0.1  # s behind schedule before the loop gives up catching up
 
 
@@ -71,15 +70,6 @@ class SessionStatus:
 
 
 @dataclass
-class _Intent:
-    T_WG: list[tuple[float, ...]]
-    psi: list[float]
-    grip: list[float]
-    lock: bool = False
-    control_arm: int = model.LEFT
-
-
-@dataclass
 class LoopStats:
     """Per-iteration durations (s) of the real-time loop, newest last."""
 
@@ -89,9 +79,16 @@ class LoopStats:
     resyncs: int = 0  # times the loop fell more than MAX_LAG behind and restarted its clock
 
 
-def _step_angle(a: float, b: float, max_d: float) -> float:
-    d = math.remainder(b - a, 2 * math.pi)
-    return b if abs(d) <= max_d else a + math.copysign(max_d, d)
+def teleop_attrs(rec: Recorder) -> dict:
+    """A teleop recording's own episode attributes (the recorder adds the rest)."""
+    box = rec.first_observation()[OBS_BOX_POSE]
+    return {
+        "seed": None,
+        "distribution": "teleop",
+        "box_start": {"x": float(box[0]), "y": float(box[1]), "theta": quat_xyzw_yaw(box[3:])},
+        "pushed": False,
+        "source": "teleop",
+    }
 
 
 class TeleopSession:
@@ -99,31 +96,22 @@ class TeleopSession:
 
     def __init__(self, env: BimanualBoxEnv, config: SessionConfig | None = None) -> None:
         self.env = env
-        self.config = config or SessionConfig()
-        self.dt = 1.0 / self.config.teleop_hz
-        self.ik = (SewIK(), SewIK())
-        self._T_WB = tuple(fastse3.from_matrix(np.asarray(X)) for X in model.X_WB)
-        self._mutex = threading.Lock()
+        self.config = cfg = config or SessionConfig()
+        self.dt = 1.0 / cfg.teleop_hz
+        self.robot = SimRobot(env)
+        self.commander = Commander(env.command[:14], self.dt)
+        self.source = LiveSource(self.commander.q, self.dt,
+                                 RateLimits(cfg.v_max, cfg.w_max, cfg.psi_rate))  # fmt: skip
+        self.loop = EpisodeLoop(self.robot, self.commander, self.dt)
         self._pending: deque[tuple[Callable[[], Any], Future]] = deque()
         self._loop_thread: threading.Thread | None = None
-        self.q = env.command[:14].copy()
-        self.grip = np.zeros(2)
-        self._sync_references()
-        self.lock: TransformLock | None = None
-        self.latch: np.ndarray | None = None
-        self.recorder: EpisodeRecorder | None = None
-        self._held = ["", ""]
-        self._notice = ""  # why the last lock request was refused (until the next request)
-        self._lock_err = (0.0, 0.0)
         self.last_input = time.monotonic()
         self.stats = LoopStats()
 
-    def _sync_references(self) -> None:
-        """References and intent := the current commanded configuration."""
-        Xl, Xr = fk_world(self.q)
-        self._ref = [fastse3.from_matrix(Xl), fastse3.from_matrix(Xr)]
-        self._psi_ref = [float(psi_of(self.q[:7])), float(psi_of(self.q[7:]))]
-        self._intent = _Intent(list(self._ref), list(self._psi_ref), [0.0, 0.0])
+    @property
+    def q(self) -> np.ndarray:
+        """The joint command in force (14,)."""
+        return self.commander.q
 
     # ------------------------------------------------------------------ control API
     def _touch(self) -> None:
@@ -132,33 +120,23 @@ class TeleopSession:
     def set_target(self, arm: int, X_WG: np.ndarray) -> bool:
         """Gripper target of `arm` (4x4 in W). Ignored (False) for the subordinate while locked."""
         T = fastse3.transform_arg(np.asarray(X_WG, dtype=float), "X_WG")
-        with self._mutex:
-            self._touch()
-            if self._intent.lock and arm != self._intent.control_arm:
-                return False
-            self._intent.T_WG[arm] = T
-        return True
+        self._touch()
+        return self.source.set_target(arm, T)
 
     def set_psi(self, arm: int, psi: float) -> None:
         """Elbow (SEW) angle of `arm`, rad; works for both arms while locked."""
-        with self._mutex:
-            self._touch()
-            self._intent.psi[arm] = fastse3.scalar_arg(psi, "psi")
+        self._touch()
+        self.source.set_psi(arm, fastse3.scalar_arg(psi, "psi"))
 
     def set_grip(self, arm: int, value: float) -> None:
         """Gripper command in [0, 1] (0 open, 1 closed)."""
-        with self._mutex:
-            self._touch()
-            self._intent.grip[arm] = min(1.0, max(0.0, float(value)))
+        self._touch()
+        self.source.set_grip(arm, value)
 
     def set_lock(self, on: bool, control_arm: int | None = None) -> None:
         """Engage/release the transform lock at the next tick (latched from the command)."""
-        with self._mutex:
-            self._touch()
-            if control_arm is not None and not self._intent.lock:
-                self._intent.control_arm = int(control_arm)
-            self._intent.lock = bool(on)
-            self._notice = ""
+        self._touch()
+        self.source.set_lock(on, control_arm)
 
     def reset_box(self, distribution: str = "train", seed: int | None = None,
                   box: BoxPose2D | None = None) -> BoxPose2D:  # fmt: skip
@@ -166,12 +144,10 @@ class TeleopSession:
         self._touch()
 
         def do() -> BoxPose2D:
-            if self.recorder is not None:
+            if self.loop.recorder is not None:
                 raise RuntimeError("stop or discard the recording before resetting the box")
             self.env.reset(seed=seed, distribution=distribution, box=box, q14=self.q)
-            self.grip[:] = 0.0
-            with self._mutex:
-                self._intent.grip = [0.0, 0.0]
+            self.source.open_grippers()
             return self.env.box_start
 
         return self._call(do)
@@ -181,10 +157,9 @@ class TeleopSession:
 
         def do() -> None:
             cfg = self.config
-            self.recorder = EpisodeRecorder(self.env, cfg.policy_hz, cfg.teleop_hz,
-                                            cfg.record_images)  # fmt: skip
-            if self.lock is not None:
-                self.recorder.lock_on()
+            self.loop.start_recording(
+                Recorder(self.robot, cfg.policy_hz, cfg.teleop_hz, cfg.record_images)
+            )
 
         self._call(do)
 
@@ -193,10 +168,10 @@ class TeleopSession:
         self._touch()
 
         def do() -> Episode:
-            if self.recorder is None:
-                raise RuntimeError("not recording")
-            rec, self.recorder = self.recorder, None
-            return rec.finish()
+            rec = self.loop.stop_recording()
+            if not rec.n_ticks:
+                raise ValueError("nothing recorded")
+            return rec.episode(teleop_attrs(rec))
 
         return self._call(do)
 
@@ -204,19 +179,19 @@ class TeleopSession:
         self._touch()
 
         def do() -> None:
-            self.recorder = None
+            self.loop.recorder = None
 
         self._call(do)
 
     def status(self) -> SessionStatus:
-        held = [h for h in self._held if h]
-        rec = self.recorder
+        src, lock, rec = self.source, self.commander.lock, self.loop.recorder
+        held = [h for h in src.held if h]
         return SessionStatus(
-            ok=not held, text=held[0] if held else " · ".join(filter(None, ("ok", self._notice))),
-            arms=(self._held[0] or "ok", self._held[1] or "ok"),
-            locked=self.lock is not None,
-            control_arm=self.lock.control_arm if self.lock else self._intent.control_arm,
-            lock_error=self._lock_err, recording=rec is not None,
+            ok=not held, text=held[0] if held else " · ".join(filter(None, ("ok", src.notice))),
+            arms=(src.held[0] or "ok", src.held[1] or "ok"),
+            locked=lock is not None,
+            control_arm=lock.control_arm if lock else src.intent().control_arm,
+            lock_error=src.lock_error, recording=rec is not None,
             samples=rec.n_samples if rec else 0, sim_time=self.env.time,
         )  # fmt: skip
 
@@ -224,17 +199,21 @@ class TeleopSession:
         """X_WG of `arm` at the commanded configuration (what the subordinate gizmo shows)."""
         return fk_world(self.q)[arm]
 
+    def intent(self) -> OperatorIntent:
+        """A snapshot of the operator's intent."""
+        return self.source.intent()
+
     @property
     def lock_requested(self) -> bool:
         """The operator's lock toggle (the loop clears it when the lock cannot engage)."""
-        return self._intent.lock
+        return self.source.intent().lock
 
     def elbow(self, arm: int) -> float:
         """Commanded psi of `arm` (rad)."""
-        return self._psi_ref[arm]
+        return self.source.elbow(arm)
 
     def intent_pose(self, arm: int) -> np.ndarray:
-        return fastse3.to_matrix(self._intent.T_WG[arm])
+        return fastse3.to_matrix(self.source.intent().T_WG[arm])
 
     # ------------------------------------------------------------------ loop-thread calls
     def _call(self, fn: Callable[[], Any]) -> Any:
@@ -255,96 +234,9 @@ class TeleopSession:
 
     # ------------------------------------------------------------------ one tick
     def step(self) -> None:
-        """One control tick: references, IK / lock, record, simulate for dt."""
+        """One control tick: queued calls, then one tick of the episode loop."""
         self._drain()
-        cfg, dt = self.config, self.dt
-        with self._mutex:
-            it = _Intent(list(self._intent.T_WG), list(self._intent.psi), list(self._intent.grip),
-                         self._intent.lock, self._intent.control_arm)  # fmt: skip
-        rec = self.recorder
-        if rec is not None:
-            rec.before_tick(self.latch)
-        self._lock_transition(it)
-        for a in (0, 1):
-            self._ref[a], _ = fastse3.rate_limit(self._ref[a], it.T_WG[a], cfg.v_max * dt,
-                                                 cfg.w_max * dt)  # fmt: skip
-            self._psi_ref[a] = _step_angle(self._psi_ref[a], it.psi[a], cfg.psi_rate * dt)
-        held = self._solve_locked() if self.lock is not None else self._solve_free()
-        self.grip[:] = it.grip
-        if rec is not None:
-            X = np.stack([fastse3.to_matrix(T) for T in self._ref])
-            c = self.lock.control_arm if self.lock else it.control_arm
-            row = TickRow(X, tuple(self._psi_ref), self.lock is not None, c, tuple(it.grip))
-            rec.after_solve(self.q, row, held, self._lock_err if self.lock else None)
-        self.env.apply(np.concatenate([self.q, self.grip]), dt)
-
-    def _lock_transition(self, it: _Intent) -> None:
-        if it.lock and self.lock is None:
-            lock = TransformLock(it.control_arm, LockConfig(dt=self.dt), self.ik[0], self.ik[1])
-            try:
-                lock.engage(self.q)
-            except ValueError as err:  # psi undefined or outside limits: refuse the lock
-                with self._mutex:
-                    self._intent.lock = False
-                self._notice = f"lock refused: {err}"
-                return
-            self.lock, self.latch = lock, X_LR(self.q)
-            if self.recorder is not None:
-                self.recorder.lock_on()
-        elif not it.lock and self.lock is not None:
-            s = 1 - self.lock.control_arm
-            self.lock.release()
-            self.lock, self.latch = None, None
-            self._lock_err = (0.0, 0.0)
-            if self.recorder is not None:
-                self.recorder.lock_off()
-            T_s = fastse3.from_matrix(self.commanded_pose(s))  # the subordinate stays put
-            self._ref[s] = T_s
-            with self._mutex:
-                self._intent.T_WG[s] = T_s
-
-    def _solve_free(self) -> bool:
-        held = False
-        for a in (0, 1):
-            sl = slice(7 * a, 7 * a + 7)
-            q_ref = tuple(self.q[sl].tolist())
-            T_BG = fastse3.inv_compose(self._T_WB[a], self._ref[a])
-            st, q, _, _ = self.ik[a].nearest_floats(T_BG, self._psi_ref[a], q_ref, MAX_STEP)
-            if st == IKStatus.OK:
-                self.q[sl] = q
-                self._held[a] = ""
-            else:
-                held = True
-                self._held[a] = f"held: {ARM_NAMES[a]} arm {reason(st)}"
-                self._restart_from_command(a)
-        return held
-
-    def _solve_locked(self) -> bool:
-        lock = self.lock
-        c, s = lock.control_arm, 1 - lock.control_arm
-        st = lock.step(fastse3.to_matrix(self._ref[c]), self._psi_ref[c], self._psi_ref[s],
-                       self.q)  # fmt: skip
-        self.q = np.array(st.q14, dtype=float)
-        T_s = fastse3.from_matrix(self.commanded_pose(s))
-        self._ref[s] = T_s
-        with self._mutex:
-            self._intent.T_WG[s] = T_s
-        self._lock_err = tuple(st.lock_error)
-        if st.ok:
-            self._held = ["", ""]
-            return False
-        who = c if st.arm == "control" else s
-        self._held = ["", ""]
-        self._held[who] = f"held: {ARM_NAMES[who]} arm {reason(st.status)} (locked)"
-        self._restart_from_command(c)
-        self._psi_ref[s] = float(lock.psi_s)
-        return True
-
-    def _restart_from_command(self, a: int) -> None:
-        """After a hold the reference restarts from the held pose and elbow."""
-        sl = slice(7 * a, 7 * a + 7)
-        self._ref[a] = fastse3.from_matrix(self.commanded_pose(a))
-        self._psi_ref[a] = float(psi_of(self.q[sl]))
+        self.loop.tick(self.source)
 
     # ------------------------------------------------------------------ real-time loop
     def run(self, should_stop: Callable[[], bool], hooks: list[Callable[[], None]] = ()) -> None:

@@ -18,10 +18,11 @@ from collections.abc import Callable
 
 import numpy as np
 
-from worker.demos.expert import Episode
+from control.vocab import ARM_NAMES, LEFT
+from worker.data.episode import Episode
 from worker.robot.geometry import matrix_to_quat_xyzw, quat_xyzw_to_matrix
 from worker.sim.scene import BoxPose2D
-from worker.teleop.session import ARM_NAMES, TeleopSession
+from worker.teleop.session import TeleopSession
 
 OK_RGB, HELD_RGB, FOLLOW_RGB = (40, 200, 80), (230, 40, 40), (150, 150, 150)
 SaveFn = Callable[[Episode, str], str]  # (episode, dataset name) -> message
@@ -74,7 +75,7 @@ class TeleopUI:
             self.status = gui.add_markdown("**status:** starting")
             self.error = gui.add_markdown("relative transform error: —")
         with gui.add_folder("Lock"):
-            self.control = gui.add_dropdown("Control arm", ARM_NAMES, initial_value="left")
+            self.control = gui.add_dropdown("Control arm", ARM_NAMES, initial_value=ARM_NAMES[LEFT])
             self.lock = gui.add_checkbox("Transform lock", False)
             self.lock.on_update(self._on_lock)
         for a, name in enumerate(ARM_NAMES):
