@@ -7,7 +7,7 @@ analytic SEW IK and the transform lock at 100 Hz, and records the episode at 10 
     .venv/bin/python examples/02_scripted_episode.py [seed]
 
 Render the same episode to a GIF + contact sheet with
-    .venv/bin/python -m worker.sim.render_cli --seed <seed> --out var/render
+    .venv/bin/python -m worker.demos.render_cli --seed <seed> --out var/render
 """
 
 import sys

@@ -1,7 +1,7 @@
 """Random two-handed box grasps of the study's task, solved by batched damped least squares.
 
 Test and benchmark fixture (not library code): box poses from the evaluation distribution
-(x ~ U[-0.1, 0.1), yaw ~ U[-pi/16, pi/16)) at a depth that SCENE_NOTES.md found reachable,
+(x ~ U[-0.1, 0.1), yaw ~ U[-pi/16, pi/16)) at a depth that docs/specs/scene.md records as reachable,
 lifted to a random carry height; both tool frames top-down at the box ends. IK is Newton on
 the project's FK (worker.robot.kinematics), so configurations are checked against it.
 """

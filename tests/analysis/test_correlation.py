@@ -117,7 +117,8 @@ def _ar1(rng, R, T, phi):
 
 
 def test_bootstrap_over_rollouts_fixes_autocorrelated_false_positives():
-    """STATS.md §1: independent AR(1) series, 20 rollouts x 100 steps, no association.
+    """docs/specs/statistics.md §1: independent AR(1) series, 20 rollouts x 100 steps, no
+    association.
 
     Nominal pooled p-values call most datasets significant; rollout-bootstrap 95 % CIs
     include the true value 0 for most of them.

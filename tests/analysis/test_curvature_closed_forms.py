@@ -1,4 +1,4 @@
-"""Kretschmann scalar against closed forms (CURVATURE.md §8)."""
+"""Kretschmann scalar against closed forms (docs/specs/curvature.md §8)."""
 
 import numpy as np
 import pytest

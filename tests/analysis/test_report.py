@@ -6,8 +6,9 @@ import numpy as np
 import pytest
 from scipy import stats
 
+from control.comparison import summarize_across_policies
 from worker.analysis.divergence import js_divergence
-from worker.analysis.report import AnalysisConfig, analyze_rollouts, summarize_across_policies
+from worker.analysis.report import AnalysisConfig, analyze_rollouts
 
 FAST = AnalysisConfig(n_boot=200, n_perm=199, seed=0)
 

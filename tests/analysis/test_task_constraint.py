@@ -105,7 +105,7 @@ def test_three_routes_agree_on_500_grasps(grasps):
 
 
 def test_xml_chain_with_11_digit_pi_differs_only_at_1e_11(grasps):
-    """PITFALLS.md: the URDF's pi constants move FK by ~1e-11, and K by about as little."""
+    """docs/pitfalls.md: the URDF's pi constants move FK by ~1e-11, and K by about as little."""
     coarse = chain_from_urdf_xml(exact_pi=False)
     q = grasps[:20]
     K_exact = kretschmann_task(q).K
@@ -115,7 +115,7 @@ def test_xml_chain_with_11_digit_pi_differs_only_at_1e_11(grasps):
 
 
 def test_tool_offsets_and_common_rigid_motion_do_not_change_K(grasps):
-    """Fibres of q -> X_LR depend only on the relative base placement (CURVATURE.md §6.4)."""
+    """Fibres of q -> X_LR depend only on the relative base placement (curvature.md §6.4)."""
     chain = chain_from_kinematics()
     q = grasps[:30]
     K = kretschmann_task(q).K
@@ -161,7 +161,7 @@ def test_level_set_value_near_the_manifold_converges_at_first_order(grasps):
 
     The issue (and the paper) expect a quadratic decrease; K is a smooth ambient field, so
     the difference is first order in the offset unless grad K happens to be tangent
-    (CURVATURE.md §7 measures the same). The observed order is asserted.
+    (docs/specs/curvature.md §7 measures the same). The observed order is asserted.
     """
     offsets = 1e-3 * 0.5 ** np.arange(5)  # 1 mm down to 62.5 um
     for q0 in grasps[:20]:

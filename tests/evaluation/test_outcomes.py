@@ -1,4 +1,4 @@
-"""Outcome statistics against known values (STATS.md section 4 reference table)."""
+"""Outcome statistics against known values (docs/specs/statistics.md §4 reference table)."""
 
 from __future__ import annotations
 

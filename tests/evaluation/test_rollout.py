@@ -7,12 +7,15 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from control.world import WORLDS, CameraWorld
 from worker.demos.expert import Demonstrator, ExpertConfig
+from worker.evaluation.baselines import HoldPolicy
 from worker.evaluation.evaluate import evaluate
 from worker.evaluation.parallel import TrialWorker
 from worker.evaluation.policies import policy_factory
+from worker.evaluation.policy_source import PolicySource
 from worker.evaluation.record import load_trial
-from worker.evaluation.rollout import Decider, RolloutConfig, trial_seed
+from worker.evaluation.rollout import RolloutConfig, policy_world, trial_seed
 from worker.sim import layout
 from worker.sim.env import BimanualBoxEnv, EnvConfig, sample_box_pose
 
@@ -94,7 +97,7 @@ def test_hold_rule_matches_recorded_contacts(scripted_run):
 def test_rerun_from_seed_reproduces_trial(scripted_run, tmp_path):
     out, _, _ = scripted_run
     saved = load_trial(out, 1)
-    w = TrialWorker(policy_factory("scripted"), RolloutConfig(), tmp_path)
+    w = TrialWorker(policy_factory("scripted"), WORLDS["tight-9N"], RolloutConfig(), tmp_path)
     try:
         again = w.run(1, RUN_SEED)  # fresh env and policy, trial 1 only
     finally:
@@ -106,22 +109,36 @@ def test_rerun_from_seed_reproduces_trial(scripted_run, tmp_path):
         np.testing.assert_array_equal(rerun.arrays[key], saved.arrays[key], err_msg=key)
 
 
-def test_decider_rules():
-    cfg = RolloutConfig(settle_s=1.0)
-    on_table = np.array([0.0, 0.6, layout.BOX_HALF_Z, 0, 0, 0, 1.0])
-    lifted = on_table.copy()
-    lifted[2] += 0.1
-    shelf = np.array([0.0, layout.SHELF_Y, layout.target_top() + layout.BOX_HALF_Z, 0, 0, 0, 1])
-    both, none = np.array([True, True]), np.array([False, False])
-    d = Decider(cfg)
-    assert all(d.update(0.1 * i, none, on_table, False) is None for i in range(30))  # never lifted
-    d.update(3.0, both, lifted, False)
-    assert d.update(3.1, none, on_table, False) is None
-    assert d.update(4.0, none, on_table, False) is None
-    assert d.update(4.1, none, on_table, False) == "box dropped"
-    d = Decider(cfg)
-    d.update(1.0, both, lifted, False)
-    assert d.update(2.0, both, shelf, True) is None  # still held: not decided
-    assert d.update(2.1, none, shelf, True) is None
-    assert d.update(3.1, none, shelf, True) == "placed and released"
-    assert Decider(cfg).update(0.0, none, np.array([0, 0, -0.2, 0, 0, 0, 1.0]), False)
+class _Cams:
+    name = "cams"
+    cameras = (("cam_front", (64, 48)), ("cam_wrist_left", (64, 48)))
+
+
+def test_policy_world_renders_exactly_the_policys_cameras():
+    firm = WORLDS["firm-16N"]
+    w = policy_world(_Cams(), firm)
+    assert w.cameras.names == ("cam_front", "cam_wrist_left")
+    assert (w.cameras.height, w.cameras.width) == (64, 48)
+    assert w.model_copy(update={"cameras": None}) == firm.with_cameras(None)
+    assert policy_world(HoldPolicy(), firm.with_cameras(CameraWorld())).cameras is None
+    mixed = _Cams()
+    mixed.cameras = (("cam_front", (64, 64)), ("cam_side", (96, 96)))
+    with pytest.raises(ValueError, match="several resolutions"):
+        policy_world(mixed, firm)
+
+
+def test_policy_source_emits_the_window_and_asks_for_images_before_predicting():
+    """Rows [To-1 : To-1+Ta] one per tick; images only for the last To observations."""
+    policy = HoldPolicy()
+    source = PolicySource(policy)
+    q0 = np.arange(14.0)
+    source.observe({"joints": q0, "t": np.float64(0.0)})
+    wants = []
+    for k in range(2 * policy.n_action_steps):
+        intent = source.next(None)
+        np.testing.assert_array_equal(intent.q, q0)
+        assert list(intent.grip) == [0.0, 0.0]
+        wants.append(source.wants_images)
+        source.observe({"joints": q0, "t": np.float64(0.1 * (k + 1))})
+    Ta, To = policy.n_action_steps, policy.n_obs_steps
+    assert wants == 2 * ([False] * (Ta - To) + [True] * To)

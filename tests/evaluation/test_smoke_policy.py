@@ -7,13 +7,13 @@ import numpy as np
 import pytest
 import torch
 
+from control.policy_config import make_config
 from worker.data.store import EpisodeStore
 from worker.demos.expert import Demonstrator, ExpertConfig
 from worker.evaluation.evaluate import evaluate
 from worker.evaluation.policies import policy_factory
 from worker.evaluation.record import load_trial
 from worker.evaluation.rollout import RolloutConfig
-from worker.policy.config import make_config
 from worker.policy.train import train_policy
 from worker.sim.env import BimanualBoxEnv, EnvConfig
 

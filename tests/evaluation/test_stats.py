@@ -22,7 +22,7 @@ def test_newcombe_published_values(x, n, low, high):
     assert ci.high == pytest.approx(high, abs=5e-5)
 
 
-# STATS.md §4, n = 200, in counts: interval, half-width, +up / -down.
+# docs/specs/statistics.md §4, n = 200, in counts: interval, half-width, +up / -down.
 @pytest.mark.parametrize(
     ("x", "low", "high", "half", "up", "down"),
     [
@@ -52,7 +52,7 @@ def test_matches_scipy_binomtest(x, confidence):
 def test_z_is_exact_and_paper_values_are_not_reproduced():
     ci = wilson_interval(132, 200)
     assert ci.z == pytest.approx(1.959963984540054, rel=1e-15)
-    # The paper's ±13.2 for 132/200 is not the Wilson half-width (STATS.md §4).
+    # The paper's ±13.2 for 132/200 is not the Wilson half-width (docs/specs/statistics.md §4).
     assert abs(ci.half_width * 200 - 13.2) > 0.1
 
 

@@ -1,4 +1,4 @@
-"""Forward kinematics against PyBullet, pinocchio and the spec's closed-form test vectors."""
+"""Forward kinematics against PyBullet, pinocchio and sew_ik.md's closed-form vectors."""
 
 from __future__ import annotations
 
@@ -88,14 +88,14 @@ def test_key_points_match_pinocchio_joint_origins(pin_model):
         for p_B, p_W in ((np.array([0, 0, model.D_BS]), S), (np.array(f[12:15]), E),
                          (np.array(f[15:18]), Wc)):  # fmt: skip
             np.testing.assert_allclose(X_WB[:3, :3] @ p_B + X_WB[:3, 3], p_W, atol=1e-14)
-        # |p_SW|^2 = d_SE^2 + d_EW^2 + 2 d_SE d_EW cos q4 (spec 2.3)
+        # |p_SW|^2 = d_SE^2 + d_EW^2 + 2 d_SE d_EW cos q4 (docs/specs/sew_ik.md §2.3)
         L2 = float(np.sum((np.array(f[15:18]) - [0, 0, model.D_BS]) ** 2))
         want = model.D_SE**2 + model.D_EW**2 + 2 * model.D_SE * model.D_EW * math.cos(q[3])
         assert abs(L2 - want) < 1e-14
 
 
 def test_spec_test_vectors():
-    """SEW_IK.md 8.3 flange poses (flange = link_7 + 0.045 m)."""
+    """docs/specs/sew_ik.md §8 flange poses (flange = link_7 + 0.045 m)."""
     cases = [
         ((0, 0.6, 0, -1.2, 0, 0.9, 0), (0.6805387560866554, 0, 0.5018470304906804)),
         ((0.5, 0.4, -0.3, -1.1, 0.7, 0.8, -0.2),

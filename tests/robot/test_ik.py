@@ -29,7 +29,7 @@ def _pin_fk(pin_model, q: np.ndarray) -> np.ndarray:
 
 
 def test_spec_branch_vectors():
-    """SEW_IK.md 8.3: branch order, pi-shift identities and limit flags (flange tool)."""
+    """docs/specs/sew_ik.md §8: branch order, pi-shift identities and limit flags (flange tool)."""
     ik = SewIK(model.X_7F)
     q = (0.5, 0.4, -0.3, -1.1, 0.7, 0.8, -0.2)
     X, psi = ik.fk(q)

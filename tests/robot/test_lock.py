@@ -114,7 +114,7 @@ def test_hold_subordinate_policy_breaks_lock_while_control_moves(pin_model):
     assert step is not None and step.held and step.arm == "subordinate"
     assert np.max(np.abs(step.q14[:7] - q14[:7])) > 0  # the control arm moved
     e_p, _ = _relative_error_pin(pin_model, step.q14, X_CS, model.LEFT)
-    assert e_p > 1e-6  # the constraint is broken, as spec 7.3 warns
+    assert e_p > 1e-6  # the constraint is broken, as docs/specs/sew_ik.md §7.3 warns
     # Default policy on the same sequence: never broken.
     lock2 = TransformLock(model.LEFT)
     lock2.engage(q14)

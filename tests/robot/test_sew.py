@@ -43,7 +43,7 @@ def test_reference_field_geometry():
         assert gn > 0.1 * delta**2
     np.testing.assert_allclose(e_ref_floats(0.0, 0.0, 1.0)[:3], (0, 1, 0), atol=1e-16)
     assert e_ref_floats(0.0, 0.0, -1.0)[3] == 0.0
-    # Reaching toward +y: e_ref = -Bz; toward -y: e_ref = +Bz (spec 3.3)
+    # Reaching toward +y: e_ref = -Bz; toward -y: e_ref = +Bz (docs/specs/sew_ik.md §3.3)
     np.testing.assert_allclose(e_ref_floats(0.0, 1.0, 0.0)[:3], (0, 0, -1), atol=1e-16)
     np.testing.assert_allclose(e_ref_floats(0.0, -1.0, 0.0)[:3], (0, 0, 1), atol=1e-16)
 
@@ -116,7 +116,7 @@ def test_pole_far_from_task_workspace():
     direction far from the pole -Bz: the singular direction is where the task never goes."""
     S_B = np.array([0.0, 0.0, model.D_BS])
     # Measured worst angles to the pole: down 73.6 deg, +-x 48.0 deg, +y (at the table's
-    # near edge, table height) 24.8 deg; the spec's caution zone is below 5-10 deg.
+    # near edge, table height) 24.8 deg; sew_ik.md's caution zone is below 5-10 deg.
     bounds = {(0, 0, -1.0): 70.0, (1.0, 0, 0): 45.0, (-1.0, 0, 0): 45.0, (0, 1.0, 0): 20.0}
     for tool_z, bound in bounds.items():
         worst = math.pi

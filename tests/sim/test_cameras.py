@@ -4,12 +4,13 @@ box when its gripper is at the pre-grasp pose (segmentation masks, real renderin
 import numpy as np
 import pytest
 
+from control.vocab import CAMERA_NAMES
 from worker.demos.plan import grasp_points, grasp_yaws
 from worker.demos.stream import top_down
 from worker.robot import model
 from worker.robot.geometry import inverse
 from worker.robot.ik import SewIK
-from worker.sim.cameras import CAMERA_NAMES, CameraConfig, Cameras, intrinsics, split_segmentation
+from worker.sim.cameras import CameraConfig, Cameras, intrinsics, split_segmentation
 from worker.sim.gripper import FINGER_LINKS, PALM_LINK
 from worker.sim.scene import BoxPose2D, Scene
 

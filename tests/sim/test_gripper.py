@@ -9,7 +9,7 @@ import pybullet_data
 import pytest
 
 from worker.demos.expert import Demonstrator, ExpertConfig
-from worker.demos.stream import TeleopStream
+from worker.episode.stream import TeleopStream
 from worker.sim import layout
 from worker.sim.env import BimanualBoxEnv, EnvConfig
 from worker.sim.gripper import FINGER_LINKS, GripperSpec, arm_with_gripper_urdf_text

@@ -4,10 +4,11 @@ gripper is opened on purpose (the verdict must agree with the contacts PyBullet 
 import numpy as np
 import pytest
 
+from control.vocab import Outcome
 from worker.demos.expert import Demonstrator, ExpertConfig
 from worker.sim import layout
 from worker.sim.env import BimanualBoxEnv, EnvConfig
-from worker.sim.outcome import EpisodeRecord, Outcome, classify
+from worker.sim.outcome import EarlyStop, EpisodeRecord, classify
 from worker.sim.scene import BoxPose2D
 
 BOX = BoxPose2D(0.02, 0.6, 0.05)
@@ -52,6 +53,27 @@ def test_contact_flicker_shorter_than_debounce_is_ignored():
     holds = [both, both, [True, False], both, both, [False, False]]
     r = _record([REST, 0.2, 0.3, 0.4, SHELF, SHELF], holds, [0, 0, 0, 0, 1, 1], dt=0.04)
     assert classify(r).outcome == Outcome.FULL_SUCCESS
+
+
+def test_early_stop_rules():
+    """Decided at placed-and-released, dropped-and-quiet (settle_s each) or off the table."""
+    on_table = np.array([0.0, 0.6, layout.BOX_HALF_Z, 0, 0, 0, 1.0])
+    lifted = on_table.copy()
+    lifted[2] += 0.1
+    shelf = np.array([0.0, layout.SHELF_Y, layout.target_top() + layout.BOX_HALF_Z, 0, 0, 0, 1])
+    both, none = np.array([True, True]), np.array([False, False])
+    d = EarlyStop(settle_s=1.0)
+    assert all(d.update(0.1 * i, none, on_table, False) is None for i in range(30))  # never lifted
+    d.update(3.0, both, lifted, False)
+    assert d.update(3.1, none, on_table, False) is None
+    assert d.update(4.0, none, on_table, False) is None
+    assert d.update(4.1, none, on_table, False) == "box dropped"
+    d = EarlyStop(settle_s=1.0)
+    d.update(1.0, both, lifted, False)
+    assert d.update(2.0, both, shelf, True) is None  # still held: not decided
+    assert d.update(2.1, none, shelf, True) is None
+    assert d.update(3.1, none, shelf, True) == "placed and released"
+    assert EarlyStop(settle_s=1.0).update(0.0, none, np.array([0, 0, -0.2, 0, 0, 0, 1.0]), False)
 
 
 @pytest.fixture(scope="module")
@@ -114,3 +136,19 @@ def test_no_grasp_is_full_failure(expert):
     ep = expert.run(0, box=BOX, edit=never_close)
     assert ep.outcome == "IV", ep.attrs["outcome"]
     assert expert.env.monitor.record().box_pose[:, 2].max() < layout.BOX_HALF_Z + 0.01
+
+
+@pytest.mark.parametrize("tilt_deg, placed", [(5.0, True), (15.0, False)])
+def test_verdict_and_early_stop_agree_on_placed(tilt_deg, placed):
+    """One set of conditions: a box lying on the board tilted past max_tilt is neither placed
+    for the verdict nor for the early stop."""
+    n = 30
+    z = np.r_[REST, 0.2, 0.4, np.full(n - 3, SHELF)]
+    r = _record(z, [[True, True]] * 3 + [[False, False]] * (n - 3), [0, 0, 0] + [1] * (n - 3))
+    half = np.deg2rad(tilt_deg) / 2
+    r.box_pose[3:, 3], r.box_pose[3:, 6] = np.sin(half), np.cos(half)  # about W x
+    assert (classify(r).outcome == Outcome.FULL_SUCCESS) == placed
+    stop = EarlyStop(settle_s=1.0)
+    samples = zip(r.t, r.holds, r.box_pose, r.on_target, strict=True)
+    reasons = [stop.update(t, h, p, o) for t, h, p, o in samples]
+    assert ("placed and released" in reasons) == placed

@@ -10,6 +10,6 @@ Pure functions, arrays in and arrays (or JSON-able dicts) out:
 - trajectory.py: ``curvature_along_trajectory(q (T, 14), q0 (14,))``.
 - correlate.py, bootstrap.py, divergence.py: Pearson/Spearman, rollout-cluster bootstrap,
   KDE + three-way JS with permutation p-value.
-- report.py: ``analyze_rollouts(records) -> dict`` (everything for one run) and
-  ``summarize_across_policies(results)``.
+- report.py: ``analyze_rollouts(records) -> dict`` (everything for one run); the summary
+  across runs is control/comparison.py.
 """

@@ -1,6 +1,6 @@
 """Jacobian and Hessians of a generic constraint f: R^n -> R^m by torch autodiff.
 
-Generic and slow (CURVATURE.md §9: ~100x the analytic route); used for closed-form tests
+Generic and slow (docs/specs/curvature.md §9: ~100x the analytic route); used for closed-form tests
 and as the independent route for the task constraint. float64 throughout.
 """
 

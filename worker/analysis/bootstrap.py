@@ -1,4 +1,4 @@
-"""Rollout-cluster bootstrap confidence intervals for pooled correlations (STATS.md §1).
+"""Rollout-cluster bootstrap intervals for pooled correlations (docs/specs/statistics.md §1).
 
 Per-step samples within a rollout are strongly autocorrelated, so nominal p-values of the
 pooled correlation overstate significance by orders of magnitude. Resampling whole

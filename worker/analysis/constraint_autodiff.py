@@ -3,7 +3,7 @@
 FK here is written from the URDF's XML placements (``chain_from_urdf_xml``), not from the
 analytic route's pinocchio-parsed chain, and its derivatives come from torch.func, so it
 shares nothing with constraint_manifold.py but the URDF file. f12 is the study's residual
-vec([R_LR - R0 | p_LR - p0]) (CURVATURE.md §6.1), redundant with rank 6; f6 the minimal
+vec([R_LR - R0 | p_LR - p0]) (docs/specs/curvature.md §6.1), redundant with rank 6; f6 the minimal
 [p_LR - p0 ; Log(R0^T R_LR)] (§6.2) with a log that is smooth at the identity.
 """
 
@@ -68,7 +68,8 @@ def so3_log_smooth(R: torch.Tensor) -> torch.Tensor:
 
     omega = c(|s|^2) s with s = vee(R - R^T)/2 and c(x) = atan2(sqrt x, cos th)/sqrt x,
     switching to c(x) = 1 + x/6 + 3x^2/40 + 5x^3/112 for small x with a safe where
-    (CURVATURE.md §6.2): arccos has an infinite derivative at angle 0 and autodiff gives NaN.
+    (docs/specs/curvature.md §6.2): arccos has an infinite derivative at angle 0 and autodiff
+    gives NaN.
     """
     s = 0.5 * torch.stack([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
     x = s @ s
@@ -82,7 +83,7 @@ def so3_log_smooth(R: torch.Tensor) -> torch.Tensor:
 
 
 def make_residual6(X0: np.ndarray, chain: BimanualChain | None = None):
-    """f6(q) = [p_LR(q) - p0 ; Log(R0^T R_LR(q))] in R^6, full row rank (CURVATURE.md §6.2)."""
+    """f6(q) = [p_LR(q) - p0 ; Log(R0^T R_LR(q))] in R^6, full row rank (curvature.md §6.2)."""
     rel = _make_X_LR(chain)
     R0 = torch.as_tensor(np.asarray(X0)[:3, :3], dtype=torch.float64)
     p0 = torch.as_tensor(np.asarray(X0)[:3, 3], dtype=torch.float64)

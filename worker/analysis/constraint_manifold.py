@@ -1,9 +1,9 @@
 """The bimanual task constraint M = {q : X_LR(q) = X_LR(q0)}: analytic Lie-bracket route.
 
-Batched numpy (CURVATURE.md §6.3). Each arm's world-frame joint twists are
+Batched numpy (docs/specs/curvature.md §6.3). Each arm's world-frame joint twists are
 xi_i = (p_i x w_i, w_i) (twist at the origin of W, pinocchio's WORLD convention). The
 relative twist Jacobian J_w = [-J_L | J_R] (6, 14) equals Ad_{X_WR} times the body
-Jacobian of X_LR, so by CURVATURE.md §3 it gives the same second fundamental form as any
+Jacobian of X_LR, so by docs/specs/curvature.md §3 it gives the same second fundamental form as any
 residual of X_LR. Its derivative is d xi_j / d q_i = [xi_i, xi_j] for i < j, 0 otherwise.
 No autodiff, no per-configuration Python loop: this is the fast route.
 
@@ -85,7 +85,7 @@ def task_derivatives(
 ) -> tuple[np.ndarray, np.ndarray]:
     """J_w (B, 6, 14) and its derivative H (B, 6, 14, 14), H[:, k, i, j] = d J_w[k, j] / d q_i.
 
-    H is not symmetric; its restriction to the tangent space is (CURVATURE.md §6.3).
+    H is not symmetric; its restriction to the tangent space is (docs/specs/curvature.md §6.3).
     """
     chain = chain or chain_from_kinematics()
     q = np.atleast_2d(np.asarray(q, dtype=np.float64))
@@ -107,7 +107,7 @@ def kretschmann_task(
 ) -> CurvatureResult:
     """Kretschmann scalar (rad^-4) of the level set of X_LR through each row of q (B, 14).
 
-    Fixed rank 6 (CURVATURE.md §2); check ``sigma_ratio`` (s_6 / s_1) for singularities.
+    Fixed rank 6 (docs/specs/curvature.md §2); check ``sigma_ratio`` (s_6 / s_1) for singularities.
     """
     q = np.atleast_2d(np.asarray(q, dtype=np.float64))
     parts = []

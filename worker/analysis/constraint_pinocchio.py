@@ -4,7 +4,7 @@ Uses worker.robot's ``BimanualPinocchio`` (one 14-joint tree, bases at X_WL0 / X
 frames). One configuration at a time, as pinocchio's Python API is. J_w = J_R^W - J_L^W
 (WORLD twists); its derivative is H_R - H_L from ``kinematic_hessians``, which returns
 H[k, j, i] = dJ[k, j] / dq_i after fixing pinocchio 4.1's scrambled memory layout
-(PITFALLS.md; tests/analysis/test_task_constraint.py re-checks the layout against finite
+(docs/pitfalls.md; tests/analysis/test_task_constraint.py re-checks the layout against finite
 differences, because a wrong layout gives plausible-looking garbage).
 """
 

@@ -1,7 +1,7 @@
 """Pearson and Spearman correlation between per-knot constraint error and curvature.
 
-Thin, NaN-safe wrappers around scipy (STATS.md §1). Pearson is also reported on the logs,
-because error and K are positive and right-skewed and Pearson is not scale-invariant;
+Thin, NaN-safe wrappers around scipy (docs/specs/statistics.md §1). Pearson is also reported
+on the logs, because error and K are positive and right-skewed and Pearson is not scale-invariant;
 Spearman is (identical on logs). Nominal p-values assume independent pairs, which pooled
 per-step samples are not: see bootstrap.py for rollout-cluster intervals.
 """

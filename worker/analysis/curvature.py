@@ -1,9 +1,9 @@
-"""Kretschmann scalar of an implicitly defined submanifold f(q) = c (CURVATURE.md §2-5).
+"""Kretschmann scalar of an implicitly defined submanifold f(q) = c (docs/specs/curvature.md §2-5).
 
 Pure numpy, batched over configurations. Inputs are the Jacobian J (B, m, n) and the
 Hessians H (B, m, n, n) with ``H[b, k, i, j] = d^2 f_k / dq_i dq_j`` (any layout that is
 symmetric on the tangent space works: the form is symmetrised here). The metric on M is
-the one induced by the Euclidean metric of R^n (CURVATURE.md §1), so K is in [q]^-4.
+the one induced by the Euclidean metric of R^n (docs/specs/curvature.md §1), so K is in [q]^-4.
 
 Route: SVD of J -> orthonormal tangent basis E and normal basis -> second fundamental
 form A^a_ij = -sum_k U_ka / s_a * e_i^T H_k e_j -> Gauss equation -> K.
@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 TAU_FLOAT64 = 1e-9
-"""Relative singular-value threshold for the rank decision in float64 (CURVATURE.md §2)."""
+"""Relative singular-value threshold for the rank decision in float64 (curvature.md §2)."""
 TAU_FLOAT32 = 1e-4
 """The same for float32-derived Jacobians (numpy's old rcond=1e-15 gives garbage there)."""
 
@@ -75,7 +75,7 @@ def second_fundamental_form(
 
     J: (B, m, n); H: (B, m, n, n), need only be symmetric on T (it is symmetrised after the
     restriction to T, which covers analytic "Hessians" dJ). Uses the exact normal solution
-    II(u, v) = -J^+ H[u, v] (CURVATURE.md §3), so redundant rows are harmless once the
+    II(u, v) = -J^+ H[u, v] (docs/specs/curvature.md §3), so redundant rows are harmless once the
     rank is right.
     """
     U, s, V = svd if svd is not None else _svd_bases(J)
@@ -97,7 +97,7 @@ def second_fundamental_form(
 def kretschmann_from_sff(A: np.ndarray) -> np.ndarray:
     """K = 2 sum_ab [tr(A^a A^b)^2 - tr(A^a A^b A^a A^b)] for symmetric A (B, r, d, d) -> (B,).
 
-    The two squared Gauss terms are equal after relabelling (CURVATURE.md §5); cost
+    The two squared Gauss terms are equal after relabelling (docs/specs/curvature.md §5); cost
     O(r^2 d^3) without forming the d^4 Riemann tensor.
     """
     B, r, d = A.shape[:3]
@@ -160,13 +160,13 @@ def kretschmann(
 
 
 def effective_radius(K: np.ndarray, dim: int) -> np.ndarray:
-    """Radius of the round d-sphere with the same K: (2d(d-1)/K)^(1/4) (CURVATURE.md §5)."""
+    """Radius of the round d-sphere with the same K: (2d(d-1)/K)^(1/4) (curvature.md §5)."""
     with np.errstate(divide="ignore"):
         return (2.0 * dim * (dim - 1) / np.asarray(K)) ** 0.25
 
 
 def kretschmann_single(J: np.ndarray, H: np.ndarray, rank: int) -> float:
-    """Low-overhead K for one point: J (m, n), H (m, n, n), known rank (CURVATURE.md §9).
+    """Low-overhead K for one point: J (m, n), H (m, n, n), known rank (docs/specs/curvature.md §9).
 
     Same mathematics as ``kretschmann``; matmuls on small 2-D/3-D arrays only, because the
     batched einsum path is overhead-bound at batch size 1.

@@ -1,6 +1,6 @@
 """Gaussian KDEs per outcome and their three-way equal-weight Jensen-Shannon divergence.
 
-STATS.md §2-3. One 1-D Gaussian KDE per group, Scott's rule h = s * n^(-1/5) (s with
+docs/specs/statistics.md §2-3. One 1-D Gaussian KDE per group, Scott's rule h = s * n^(-1/5) (s with
 ddof = 1, as scipy.stats.gaussian_kde), evaluated as log densities (logsumexp), never in
 linear space (they underflow for separated groups). JS in nats is the integral of
 
@@ -33,7 +33,7 @@ import numpy as np
 TAIL_WIDTHS = 9.0
 SPACING_PER_H = 10.0
 NULL_SPACING_PER_H = 5.0  # permutation null: JS to ~1e-6, plenty to rank permutations
-MIN_GROUP = 5  # groups smaller than this are flagged (STATS.md §2)
+MIN_GROUP = 5  # groups smaller than this are flagged (docs/specs/statistics.md §2)
 _LOG_2PI_HALF = 0.5 * np.log(2.0 * np.pi)
 
 

@@ -5,7 +5,7 @@ of worker.robot.kinematics, full-precision pi, used by the analytic route) and
 ``chain_from_urdf_xml`` (rpy/xyz read from pybullet_data's URDF here, used by the autodiff
 route), so the curvature routes share no kinematics code. Every joint of
 kuka_iiwa/model.urdf is revolute about its own z axis; link_7's frame is joint 7's frame.
-The URDF writes pi with 11 digits (PITFALLS.md); ``exact_pi`` patches them as the robot
+The URDF writes pi with 11 digits (docs/pitfalls.md); ``exact_pi`` patches them as the robot
 package does, so both sources agree to ~1e-16 instead of ~1e-11.
 """
 

@@ -4,7 +4,8 @@ Input: per rollout, the constraint errors at each predicted knot point and the K
 scalar at that knot's configuration, plus the outcome. Output: pooled Pearson/Spearman
 (nominal p-values and rollout-cluster bootstrap CIs), rollout-level mean/max curvature,
 per-outcome KDEs and the three-way JS divergence of mean and max curvature with a
-permutation p-value (STATS.md). The job, storage and pages are elsewhere; this is pure.
+permutation p-value (docs/specs/statistics.md). The job, storage and pages are elsewhere;
+this is pure.
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from control.vocab import CONSTRAINED_OUTCOMES, ERROR_KEYS, OUTCOMES
 from worker.analysis.bootstrap import cluster_bootstrap_correlations
 from worker.analysis.correlate import pearson, pearson_log, spearman
 from worker.analysis.divergence import (
@@ -24,10 +26,6 @@ from worker.analysis.divergence import (
     kde_curves,
     permutation_test,
 )
-
-OUTCOMES = ("I", "II", "III", "IV")
-CONSTRAINED_OUTCOMES = ("I", "II", "III")  # IV never lifts the box: no constrained motion
-ERROR_KEYS = ("pos_err", "rot_err")
 
 
 @dataclass(frozen=True)
@@ -202,29 +200,3 @@ def analyze_rollouts(
             "divergence": divergence,
         }
     )
-
-
-def summarize_across_policies(results: Sequence[Mapping]) -> dict:
-    """Mean, sample std (ddof=1), min and max across policies of each headline number.
-
-    results: ``analyze_rollouts`` outputs, one per policy (the study's comparison view,
-    e.g. "Pearson -0.098 +- 0.033, range -0.165 to -0.036").
-    """
-
-    def summary(vals: list) -> dict:
-        a = np.array([v for v in vals if v is not None], dtype=float)
-        if a.size == 0:
-            return {"n": 0, "mean": None, "std": None, "min": None, "max": None}
-        std = float(a.std(ddof=1)) if a.size > 1 else None
-        return {"n": int(a.size), "mean": float(a.mean()), "std": std,
-                "min": float(a.min()), "max": float(a.max())}  # fmt: skip
-
-    out: dict = {"n_policies": len(results)}
-    for err in ERROR_KEYS:
-        for coef in ("pearson", "spearman", "pearson_log"):
-            out[f"{err}.{coef}"] = summary(
-                [r["correlation"][err][coef]["statistic"] for r in results]
-            )
-    for stat in ("K_mean", "K_max"):
-        out[f"js.{stat}"] = summary([r["divergence"][stat].get("js") for r in results])
-    return _clean(out)

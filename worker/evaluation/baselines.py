@@ -17,19 +17,13 @@ and a cheap policy for harness tests.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 
 import numpy as np
 
-from worker.evaluation.policies import Chunk, Obs
-
-
-def _box_xyth(pose7: np.ndarray) -> tuple[float, float, float]:
-    """(x, y, yaw) of a box pose (7,), yaw in (-pi/2, pi/2] (the box is half-turn symmetric)."""
-    x, y, _, qx, qy, qz, qw = (float(v) for v in pose7)
-    th = math.atan2(2 * (qw * qz + qx * qy), 1 - 2 * (qy * qy + qz * qz))
-    return x, y, math.remainder(th, math.pi)
+from control.vocab import ACTIONS, OBS_BOX_POSE, OBS_JOINTS
+from control.world import DEFAULT_WORLD, WORLDS, WorldConfig
+from worker.evaluation.interface import Chunk, Obs
 
 
 class ScriptedPolicy:
@@ -39,14 +33,16 @@ class ScriptedPolicy:
     horizon = 16
     cameras: tuple = ()
 
-    def __init__(self, policy_hz: float = 10.0) -> None:
+    def __init__(self, world: WorldConfig | None = None) -> None:
+        """`world`: where the demonstrator plans (default: the default world, whatever world
+        the trial runs in)."""
         from worker.demos.expert import Demonstrator, ExpertConfig
-        from worker.sim.env import BimanualBoxEnv, EnvConfig
+        from worker.sim.world import make_env
 
-        self.hz = policy_hz
+        world = world or WORLDS[DEFAULT_WORLD]
+        self.hz = world.rates.policy_hz
         self._demo = Demonstrator(
-            BimanualBoxEnv(EnvConfig(cameras=None, control_hz=policy_hz)),
-            ExpertConfig(policy_hz=policy_hz, images=False),
+            make_env(world, images=False), ExpertConfig(policy_hz=self.hz, images=False)
         )
         self._seed = 0
         self._actions: np.ndarray | None = None
@@ -60,21 +56,20 @@ class ScriptedPolicy:
     def _plan(self, box_pose7: np.ndarray) -> np.ndarray:
         from worker.sim.scene import BoxPose2D
 
-        box = BoxPose2D(*_box_xyth(box_pose7))
-        ep = self._demo.run(seed=self._seed, box=box)
+        ep = self._demo.run(seed=self._seed, box=BoxPose2D.from_pose7(box_pose7))
         self.trial_info = {
             "plan_outcome": ep.outcome,
-            "plan_steps": int(len(ep.data["actions"])),
+            "plan_steps": int(len(ep.data[ACTIONS])),
             "pushed": bool(ep.attrs["pushed"]),
         }
-        return np.asarray(ep.data["actions"], dtype=np.float64)
+        return np.asarray(ep.data[ACTIONS], dtype=np.float64)
 
     def predict(self, obs_history: Sequence[Obs]) -> Chunk:
         last = obs_history[-1]
-        if "box_pose" not in last:
-            raise ValueError("the scripted baseline needs state observations (box_pose)")
+        if OBS_BOX_POSE not in last:
+            raise ValueError(f"the scripted baseline needs state observations ({OBS_BOX_POSE})")
         if self._actions is None:
-            self._actions = self._plan(obs_history[0]["box_pose"])
+            self._actions = self._plan(obs_history[0][OBS_BOX_POSE])
         t = float(last["t"])
         k = round(t * self.hz)
         first = k - (self.n_obs_steps - 1)
@@ -102,6 +97,6 @@ class HoldPolicy:
 
     def predict(self, obs_history: Sequence[Obs]) -> Chunk:
         if self._q0 is None:
-            self._q0 = np.asarray(obs_history[0]["joints"], dtype=np.float64).copy()
+            self._q0 = np.asarray(obs_history[0][OBS_JOINTS], dtype=np.float64).copy()
         row = np.concatenate([self._q0, np.zeros(2)])
         return Chunk(np.tile(row, (self.horizon, 1)), float(obs_history[-1]["t"]))

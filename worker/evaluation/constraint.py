@@ -1,4 +1,4 @@
-"""Constraint-satisfaction metric of predicted action chunks (DESIGN.md "Constraint error").
+"""Constraint error of predicted action chunks (docs/specs/scene.md, "Constraint error").
 
 For a prediction made while both grippers hold the box, the reference is X_LR (pose of the
 right tool frame G_r in the left one G_l) at the most recent observation's *measured* joints.

@@ -1,7 +1,8 @@
 """`evaluate`: the entry point the evaluation job calls.
 
     summary = evaluate(policy_factory("checkpoint", path=ckpt), n_trials=200, seed=0,
-                       processes=2, out_dir=run_dir, on_progress=cb, should_cancel=f)
+                       processes=2, out_dir=run_dir, world=WORLDS["firm-16N"],
+                       on_progress=cb, should_cancel=f)
     summary.to_dict()  # JSON: counts, rates, Wilson intervals, error table, histograms, trials
 
 Writes `out_dir/trials/trial_NNNNN.{npz,json}` (record.py) and `out_dir/summary.json`. With
@@ -24,11 +25,13 @@ from typing import Any
 
 import numpy as np
 
+from control.vocab import OUTCOMES
+from control.world import DEFAULT_WORLD, WORLDS, WorldConfig
 from worker.data.artifacts import write_atomic
 from worker.evaluation.constraint import error_stats, error_summary
-from worker.evaluation.outcomes import OUTCOMES, outcome_stats
+from worker.evaluation.interface import Policy
+from worker.evaluation.outcomes import outcome_stats
 from worker.evaluation.parallel import TrialResult, run_trials
-from worker.evaluation.policies import Policy
 from worker.evaluation.record import load_meta, load_trial
 from worker.evaluation.rollout import FORMAT_VERSION, RolloutConfig
 
@@ -190,6 +193,7 @@ def evaluate(
     processes: int,
     out_dir: str | Path,
     *,
+    world: WorldConfig | None = None,
     config: RolloutConfig | None = None,
     on_progress: ProgressFn | None = None,
     should_cancel: Callable[[], bool] | None = None,
@@ -197,9 +201,11 @@ def evaluate(
     policy_label: str | None = None,
     max_restarts: int = 3,
 ) -> RunSummary:
-    """Evaluate a policy on `n_trials` trials of run `seed`; see the module docstring."""
+    """Evaluate a policy on `n_trials` trials of run `seed` in `world` (default: the default
+    world); see the module docstring."""
     if n_trials < 1:
         raise ValueError("n_trials must be >= 1")
+    world = world or WORLDS[DEFAULT_WORLD]
     cfg = config or RolloutConfig()
     out_dir = Path(out_dir)
     (out_dir / "trials").mkdir(parents=True, exist_ok=True)
@@ -221,15 +227,16 @@ def evaluate(
             on_progress(len(results), n_trials, _progress_message(results, n_trials))
 
     run = run_trials(
-        policy_factory, [i for i in range(n_trials) if i not in done_idx], seed, cfg, out_dir,
-        processes, on_result, should_cancel, max_restarts,
+        policy_factory, [i for i in range(n_trials) if i not in done_idx], seed, world, cfg,
+        out_dir, processes, on_result, should_cancel, max_restarts,
     )  # fmt: skip
     label = policy_label or next((r.meta["policy"]["name"] for r in results), "unknown")
     summary = summarize(
         results, n_trials=n_trials, seed=seed, processes=processes, policy=label,
         status="cancelled" if run.cancelled else "completed",
         wall_s=time.perf_counter() - t0, restarts=run.restarts, resumed=resumed,
-        config=dataclasses.asdict(cfg), out_dir=out_dir,
+        config={**dataclasses.asdict(cfg), "world": world.model_dump(mode="json")},
+        out_dir=out_dir,
     )  # fmt: skip
     text = json.dumps(summary.to_dict(), indent=1, allow_nan=False)
     write_atomic(out_dir / "summary.json", text.encode())

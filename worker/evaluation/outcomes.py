@@ -1,6 +1,6 @@
 """Outcome statistics of a run: counts I-IV, rates, binary success, Wilson intervals.
 
-What the intervals are on (STATS.md section 4; worker.evaluation.stats): the binomial
+What the intervals are on (docs/specs/statistics.md §4; worker.evaluation.stats): the binomial
 proportion of *trials*, two-sided 95 % Wilson score interval with z = Phi^-1(0.975), no
 continuity correction, centred at p~ = (x + z^2/2) / (n + z^2).
   - `full_success.wilson`: x = number of outcome-I trials out of n completed trials (the
@@ -13,9 +13,8 @@ from __future__ import annotations
 
 from collections.abc import Iterable
 
+from control.vocab import OUTCOMES, SUCCESS_OUTCOMES, Outcome
 from worker.evaluation.stats import wilson_interval
-
-OUTCOMES = ("I", "II", "III", "IV")
 
 
 def _interval(x: int, n: int) -> dict | None:
@@ -23,17 +22,7 @@ def _interval(x: int, n: int) -> dict | None:
         return None
     w = wilson_interval(x, n, 0.95)
     lo, hi = w.counts
-    return {
-        "confidence": w.confidence,
-        "z": w.z,
-        "low": w.low,
-        "high": w.high,
-        "center": w.center,
-        "half_width": w.half_width,
-        "low_count": lo,
-        "high_count": hi,
-        "on": f"{x} of {n} trials",
-    }
+    return {**w.to_dict(), "low_count": lo, "high_count": hi, "on": f"{x} of {n} trials"}
 
 
 def outcome_stats(outcomes: Iterable[str]) -> dict:
@@ -45,8 +34,8 @@ def outcome_stats(outcomes: Iterable[str]) -> dict:
     n = len(labels)
     counts = {o: labels.count(o) for o in OUTCOMES}
     rates = {o: (counts[o] / n if n else None) for o in OUTCOMES}
-    full = counts["I"]
-    binary = counts["I"] + counts["II"]
+    full = counts[Outcome.FULL_SUCCESS.roman]
+    binary = sum(counts[o] for o in SUCCESS_OUTCOMES)
     return {
         "n": n,
         "counts": counts,

@@ -22,9 +22,10 @@ from pathlib import Path
 
 import numpy as np
 
-from worker.evaluation.policies import Policy
+from control.world import WorldConfig
+from worker.evaluation.interface import Policy
 from worker.evaluation.record import save_trial
-from worker.evaluation.rollout import RolloutConfig, TrialCancelled, make_env, run_trial
+from worker.evaluation.rollout import RolloutConfig, TrialCancelled, policy_env, run_trial
 
 
 @dataclass
@@ -49,12 +50,13 @@ class TrialWorker:
     def __init__(
         self,
         factory: Callable[[], Policy],
+        world: WorldConfig,
         cfg: RolloutConfig,
         out_dir: Path,
         should_stop: Callable[[], bool] | None = None,
     ) -> None:
         self.policy = factory()
-        self.env = make_env(self.policy, cfg)
+        self.env = policy_env(self.policy, world)
         self.cfg = cfg
         self.out_dir = Path(out_dir)
         self.should_stop = should_stop
@@ -75,9 +77,9 @@ class TrialWorker:
 _WORKER: TrialWorker | None = None
 
 
-def _init_worker(factory, cfg, out_dir, cancel_event) -> None:  # noqa: ANN001
+def _init_worker(factory, world, cfg, out_dir, cancel_event) -> None:  # noqa: ANN001
     global _WORKER
-    _WORKER = TrialWorker(factory, cfg, out_dir, cancel_event.is_set)
+    _WORKER = TrialWorker(factory, world, cfg, out_dir, cancel_event.is_set)
 
 
 def _run_in_worker(index: int, run_seed: int) -> TrialResult:
@@ -96,6 +98,7 @@ def run_trials(
     factory: Callable[[], Policy],
     indices: Iterable[int],
     run_seed: int,
+    world: WorldConfig,
     cfg: RolloutConfig,
     out_dir: Path,
     processes: int = 1,
@@ -109,13 +112,15 @@ def run_trials(
     if not todo:
         return RunOutcome([], False, 0)
     if processes <= 1:
-        return _run_serial(factory, todo, run_seed, cfg, out_dir, on_result, should_cancel)
-    return _run_pool(factory, todo, run_seed, cfg, out_dir, processes, on_result, should_cancel,
-                     max_restarts, poll_s)  # fmt: skip
+        return _run_serial(factory, todo, run_seed, world, cfg, out_dir, on_result, should_cancel)
+    return _run_pool(factory, todo, run_seed, world, cfg, out_dir, processes, on_result,
+                     should_cancel, max_restarts, poll_s)  # fmt: skip
 
 
-def _run_serial(factory, todo, run_seed, cfg, out_dir, on_result, should_cancel) -> RunOutcome:  # noqa: ANN001
-    worker = TrialWorker(factory, cfg, out_dir, should_cancel)
+def _run_serial(
+    factory, todo, run_seed, world, cfg, out_dir, on_result, should_cancel
+) -> RunOutcome:  # noqa: ANN001, E501
+    worker = TrialWorker(factory, world, cfg, out_dir, should_cancel)
     results: list[TrialResult] = []
     try:
         for i in todo:
@@ -134,8 +139,8 @@ def _run_serial(factory, todo, run_seed, cfg, out_dir, on_result, should_cancel)
 
 
 def _run_pool(
-    factory, todo, run_seed, cfg, out_dir, processes, on_result, should_cancel, max_restarts,  # noqa: ANN001
-    poll_s,  # noqa: ANN001
+    factory, todo, run_seed, world, cfg, out_dir, processes, on_result, should_cancel,  # noqa: ANN001
+    max_restarts, poll_s,  # noqa: ANN001
 ) -> RunOutcome:  # fmt: skip
     ctx = mp.get_context("spawn")
     cancel_event = ctx.Event()
@@ -146,7 +151,7 @@ def _run_pool(
         n = min(processes, len(pending))
         ex = ProcessPoolExecutor(
             n, mp_context=ctx, initializer=_init_worker,
-            initargs=(factory, cfg, Path(out_dir), cancel_event),
+            initargs=(factory, world, cfg, Path(out_dir), cancel_event),
         )  # fmt: skip
         broken = False
         try:

@@ -1,9 +1,4 @@
-"""The `Policy` interface the rollout harness drives, and its trained-checkpoint implementation.
-
-A policy sees the last `n_obs_steps` observations (oldest first; each an env observation dict
-plus "t", the simulated time in s) and returns a `Chunk`: `horizon` actions (16,) where row i
-is the target for time t_obs - (n_obs_steps - 1) / hz + i / hz (Diffusion Policy's alignment),
-so the harness executes rows [n_obs_steps - 1 : n_obs_steps - 1 + n_action_steps].
+"""Policy implementations behind `interface.Policy`: the trained checkpoint, and the factory.
 
 Policies are built inside each worker process by a picklable factory (`policy_factory`), so a
 spawn-context pool can construct them; `reset(seed)` makes every trial a function of its seed.
@@ -12,41 +7,23 @@ spawn-context pool can construct them; `reset(seed)` makes every trial a functio
 from __future__ import annotations
 
 import functools
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import NamedTuple, Protocol, runtime_checkable
 
 import numpy as np
 
-Obs = Mapping[str, np.ndarray]
-STATE_KEYS = {"joints": 14, "prev_grip": 2, "box_pose": 7}
+from control.vocab import OBS_BOX_POSE, OBS_JOINTS, OBS_PREV_GRIP
+from worker.evaluation import baselines
+from worker.evaluation.interface import Chunk, Obs, Policy
 
-
-class Chunk(NamedTuple):
-    """actions (horizon, 16) and the time (s) of the most recent observation it used."""
-
-    actions: np.ndarray
-    t_obs: float
-
-
-@runtime_checkable
-class Policy(Protocol):
-    name: str
-    n_obs_steps: int
-    n_action_steps: int
-    horizon: int
-    cameras: tuple[tuple[str, tuple[int, int]], ...]  # (name, (H, W)) the env must render
-
-    def reset(self, seed: int) -> None: ...
-
-    def predict(self, obs_history: Sequence[Obs]) -> Chunk: ...
+STATE_KEYS = {OBS_JOINTS: 14, OBS_PREV_GRIP: 2, OBS_BOX_POSE: 7}  # the env's state widths
 
 
 class CheckpointPolicy:
     """A trained checkpoint through `PolicyRunner` (EMA weights, DDIM as configured).
 
     torch runs with `torch_threads` threads (1 by default: the process also runs physics, and
-    two busy threads on a shared core collapse, PITFALLS.md). The sampler's generator is
+    two busy threads on a shared core collapse, docs/pitfalls.md). The sampler's generator is
     re-seeded from the trial seed at `reset`, so a trial re-runs identically.
     """
 
@@ -92,8 +69,6 @@ class CheckpointPolicy:
 
 def policy_factory(kind: str, **kwargs) -> Callable[[], Policy]:
     """Picklable zero-argument factory: "checkpoint" (path=...), "scripted", or "hold"."""
-    from worker.evaluation import baselines
-
     classes: dict[str, type] = {
         "checkpoint": CheckpointPolicy,
         "scripted": baselines.ScriptedPolicy,

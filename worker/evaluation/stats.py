@@ -1,4 +1,4 @@
-"""Wilson score interval for a success count x out of n trials (STATS.md §4).
+"""Wilson score interval for a success count x out of n trials (docs/specs/statistics.md §4).
 
 What it is on: the binomial proportion of *trials* (e.g. x = rollouts with outcome I or
 II out of n = 200), at confidence 95 % by default, z = Phi^-1(0.975) = 1.959964 (not
@@ -7,54 +7,18 @@ is asymmetric around x/n: report [low, high], or the half-width as "±" together
 centre. No continuity correction. Equal to
 ``scipy.stats.binomtest(x, n).proportion_ci(0.95, method='wilson')``.
 
-The seed paper's ± values (13.2 / 12.4 / 13.4 for 132 / 158 / 93 of 200) match no standard
-interval (STATS.md §4): this reports the Wilson interval from the formula, and never tries
-to match them.
+The study's ± values (13.2 / 12.4 / 13.4 for 132 / 158 / 93 of 200) match no standard
+interval (docs/specs/statistics.md §4): this reports the Wilson interval from the formula,
+and never tries to match them.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
 
 from scipy.stats import norm
 
-
-@dataclass(frozen=True)
-class WilsonInterval:
-    """Proportions in [0, 1]; multiply by n for counts, by 100 for percent.
-
-    p_hat = x/n; center = p~; half_width = w; low/high = p~ -/+ w (inside [0, 1]);
-    plus_minus_counts = (high - p_hat, p_hat - low) * n: the asymmetric "+up / -down".
-    """
-
-    x: int
-    n: int
-    confidence: float
-    z: float
-    p_hat: float
-    center: float
-    half_width: float
-    low: float
-    high: float
-
-    @property
-    def counts(self) -> tuple[float, float]:
-        """(low, high) in successes."""
-        return self.low * self.n, self.high * self.n
-
-    @property
-    def percent(self) -> tuple[float, float]:
-        """(low, high) in percent."""
-        return 100.0 * self.low, 100.0 * self.high
-
-    @property
-    def plus_minus_counts(self) -> tuple[float, float]:
-        """(+up, -down) distances from x in successes."""
-        return (self.high - self.p_hat) * self.n, (self.p_hat - self.low) * self.n
-
-    def to_dict(self) -> dict:
-        return asdict(self)
+from control.results import WilsonInterval
 
 
 def wilson_interval(x: int, n: int, confidence: float = 0.95) -> WilsonInterval:

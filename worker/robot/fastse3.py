@@ -2,7 +2,7 @@
 
 A transform is the row-major top 3x4 block of its 4x4 matrix:
 (r00, r01, r02, px, r10, r11, r12, py, r20, r21, r22, pz). Small numpy arrays cost
-microseconds per operation; these tuples cost a fraction of that (spec section 9).
+microseconds per operation; these tuples cost a fraction of that (docs/specs/sew_ik.md §9).
 """
 
 from __future__ import annotations

@@ -7,6 +7,8 @@ errors use atan2 forms, never arccos, so they stay accurate near angle 0 and pi.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 ORTHO_TOL = 1e-9  # max |R^T R - I| accepted by the validators
@@ -251,3 +253,9 @@ def matrix_to_quat_xyzw(R: np.ndarray) -> np.ndarray:
     ths = np.where(th < _SMALL, 1.0, th)
     fac = np.where(th < _SMALL, 0.5 - th * th / 48.0, np.sin(0.5 * ths) / ths)
     return np.concatenate([fac[..., None] * w, np.cos(0.5 * th)[..., None]], axis=-1)
+
+
+def quat_xyzw_yaw(q: np.ndarray) -> float:
+    """Yaw (rad, about W z, in (-pi, pi]) of a pybullet-order quaternion (x, y, z, w)."""
+    x, y, z, w = (float(v) for v in q)
+    return math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))

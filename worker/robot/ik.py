@@ -1,4 +1,4 @@
-"""Analytic stereographic-SEW inverse kinematics of one iiwa 14 arm (SEW_IK.md sections 5-6).
+"""Analytic stereographic-SEW inverse kinematics of one iiwa 14 arm (docs/specs/sew_ik.md §5-6).
 
 Given a tool pose X_BT in the arm's base frame and the SEW angle psi, the wrist centre
 follows from the pose, the elbow from psi (a unique point on the psi half-plane), and the
@@ -19,28 +19,31 @@ import numpy as np
 
 from worker.robot import fastse3, model
 from worker.robot.fastse3 import T12
+from worker.robot.ik_batch import solve_batch
 from worker.robot.ik_types import (  # re-exported
     BRANCH_BITS,
+    EPS_AXIS,
+    REACH_MIN,
+    REACH_TOL,
     REASONS,
     IKBatch,
     IKResult,
     IKSolutions,
     IKStatus,
+    ToolFrame,
+    narrow_limits,
     reason,
 )
 from worker.robot.kinematics import fk_chain
 from worker.robot.sew import DEFAULT_SEW, EPS_SEW, SewParams
 
-REACH_TOL = 1e-12  # m, slack on the reach test
-EPS_AXIS = 1e-14  # exact-degeneracy threshold for the spherical-pair hypot values
 POS_TOL = 1e-10  # m, FK acceptance check
 ROT_TOL = 1e-9  # rad, FK acceptance check
-REACH_MIN = abs(model.D_SE - model.D_EW)
 
 _PI, _TWO_PI = math.pi, 2.0 * math.pi
 _atan2, _hypot, _sqrt, _cos, _sin = math.atan2, math.hypot, math.sqrt, math.cos, math.sin
 _rem = math.remainder
-_D_BS, _D_SE, _D_EW, _D_W7 = model.D_BS, model.D_SE, model.D_EW, model.D_W7
+_D_BS, _D_SE, _D_EW = model.D_BS, model.D_SE, model.D_EW
 _INF = math.inf
 
 
@@ -78,14 +81,8 @@ class SewIK:
             raise ValueError("weights: must be positive")
         self.weights = w
         self.pos_tol, self.rot_tol = float(pos_tol), float(rot_tol)
-        # Tool removal: R_B7 = R_BT R_7T^T; p_BWc = p_BT - R_B7 (p_7T + D_W7 z).
-        t = self.T_7T
-        self._R_T7 = (t[0], t[4], t[8], t[1], t[5], t[9], t[2], t[6], t[10])
-        self._tool_rot = self._R_T7 != (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
-        self._t = (t[3], t[7], t[11] + _D_W7)
-        self._narrow = all(
-            lo >= -_PI and hi <= _PI for lo, hi in zip(self.q_lo, self.q_hi, strict=True)
-        )
+        self.tool = ToolFrame.from_T12(self.T_7T)
+        self.narrow = narrow_limits(self.q_lo, self.q_hi)
 
     # ------------------------------------------------------------------ scalar core (floats)
     def solve_base(
@@ -93,8 +90,8 @@ class SewIK:
     ) -> tuple[IKStatus, tuple[float, ...]]:
         """Base branch (q2, q4, q6 >= 0) for target X_BT as a 12-tuple; no validation."""
         r0, r1, r2, px, r3, r4, r5, py, r6, r7, r8, pz = T
-        if self._tool_rot:
-            a = self._R_T7
+        if self.tool.rotated:
+            a = self.tool.R_T7
             r0, r1, r2, r3, r4, r5, r6, r7, r8 = (
                 r0 * a[0] + r1 * a[3] + r2 * a[6], r0 * a[1] + r1 * a[4] + r2 * a[7],
                 r0 * a[2] + r1 * a[5] + r2 * a[8], r3 * a[0] + r4 * a[3] + r5 * a[6],
@@ -102,7 +99,7 @@ class SewIK:
                 r6 * a[0] + r7 * a[3] + r8 * a[6], r6 * a[1] + r7 * a[4] + r8 * a[7],
                 r6 * a[2] + r7 * a[5] + r8 * a[8],
             )  # fmt: skip
-        tx, ty, tz = self._t
+        tx, ty, tz = self.tool.p_WcT
         # Step 1: wrist centre relative to the shoulder, and reach.
         wx = px - (r0 * tx + r1 * ty + r2 * tz)
         wy = py - (r3 * tx + r4 * ty + r5 * tz)
@@ -203,7 +200,7 @@ class SewIK:
     ) -> tuple[IKStatus, tuple[float, ...], int]:
         """Nearest in-limit branch to q_ref (weighted squared distance) from a base solution.
 
-        Factored search (spec 6.2): each joint has two candidate values; cost and limit test
+        Factored search (sew_ik.md §6.2): each joint has two candidate values; cost and limit test
         per value (14), then the 8 branches separate into i4 x (best i2) x (best i6).
         """
         a1, a2, a3, a4, a5, a6, a7 = base
@@ -211,7 +208,7 @@ class SewIK:
         f3 = a3 - _PI if a3 > 0.0 else a3 + _PI
         f5 = a5 - _PI if a5 > 0.0 else a5 + _PI
         f7 = a7 - _PI if a7 > 0.0 else a7 + _PI
-        if not self._narrow:
+        if not self.narrow:
             return self._select_wide((a1, f1, a2, -a2, a3, f3, a4, -a4, a5, f5, a6, -a6, a7, f7),
                                      q_ref)  # fmt: skip
         r1, r2, r3, r4, r5, r6, r7 = q_ref
@@ -221,7 +218,7 @@ class SewIK:
             r1, r2, r3, r4, r5, r6, r7 = (_rem(r, _TWO_PI) for r in q_ref)
         (l1, l2, l3, l4, l5, l6, l7), (h1, h2, h3, h4, h5, h6, h7) = self.q_lo, self.q_hi
         w1, w2, w3, w4, w5, w6, w7 = self.weights
-        # Cost of each joint value (inf outside the limits), exactly as the spec's 14 tests.
+        # Cost of each joint value (inf outside the limits), the 14 tests of sew_ik.md §6.2.
         d = a1 - r1
         c10 = w1 * d * d if l1 <= a1 <= h1 else _INF
         d = f1 - r1
@@ -334,7 +331,7 @@ class SewIK:
     def fk_floats(self, q: Sequence[float]) -> T12:
         """X_BT as a 12-tuple."""
         f = fk_chain(q)
-        if self._tool_rot:
+        if self.tool.rotated:
             return fastse3.compose(f[:12], self.T_7T)
         tx, ty, tz = self.T_7T[3], self.T_7T[7], self.T_7T[11]
         return (
@@ -366,7 +363,7 @@ class SewIK:
             for a, r in zip(q, q_ref, strict=True):
                 d = a - r
                 if (d > max_step or d < -max_step) and (
-                    not self._narrow or -_PI <= r <= _PI or abs(_rem(d, _TWO_PI)) > max_step
+                    not self.narrow or -_PI <= r <= _PI or abs(_rem(d, _TWO_PI)) > max_step
                 ):  # a narrow-limit q_ref outside [-pi, pi] is an unwrapped angle
                     return IKStatus.JUMP_TOO_LARGE, (), -1, ()
         if not check:
@@ -398,7 +395,7 @@ class SewIK:
             return IKSolutions(st, np.zeros((8, 7)), np.zeros(8, dtype=bool))
         Q = self._branches(np.array(base)[None])[0]
         lo, hi = np.array(self.q_lo), np.array(self.q_hi)
-        if not self._narrow:  # per joint: the 2*pi representative nearest the hint in limits
+        if not self.narrow:  # per joint: the 2*pi representative nearest the hint in limits
             h = np.zeros(7) if hint is None else np.array(hint)
             Q = h + np.remainder(Q - h + _PI, _TWO_PI) - _PI
             Q2 = np.where(h < Q, Q - _TWO_PI, Q + _TWO_PI)
@@ -446,8 +443,6 @@ class SewIK:
 
         q_ref is both the nearest-branch reference and the hint at exact degeneracies.
         """
-        from worker.robot.ik_batch import solve_batch
-
         return solve_batch(self, X_BT, psi, q_ref, validate)
 
 

@@ -1,5 +1,7 @@
 """Vectorised SEW IK: the scalar mathematics of ik.SewIK.solve_base/select on (N,) arrays.
 
+Reads only the solver's public setup (`ik_types.IKSetup`), so it does not import ik.py.
+
 Every quantity is its own contiguous (N,) float64 array (the 4x4 inputs are transposed once
 into 16 component rows), so a solve is a few hundred whole-array numpy operations and there
 is no Python loop over targets. Exact degeneracies (hypot < EPS_AXIS) are patched on the few
@@ -8,16 +10,12 @@ affected rows only.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 import numpy as np
 
 from worker.robot import model
 from worker.robot.geometry import ORTHO_TOL
+from worker.robot.ik_types import EPS_AXIS, REACH_MIN, REACH_TOL, IKBatch, IKSetup, IKStatus
 from worker.robot.sew import EPS_SEW
-
-if TYPE_CHECKING:
-    from worker.robot.ik import IKBatch, SewIK
 
 _PI, _TWO_PI = np.pi, 2.0 * np.pi
 
@@ -56,9 +54,7 @@ def _components(X_BT: object, validate: bool) -> np.ndarray:
 
 def _pair(x, y, z, hint, sign):
     """Spherical pair: a = atan2(s*y, s*x), b = atan2(rho, z) (b >= 0), with cos/sin of both;
-    rows with rho < EPS_AXIS take a from the hint (spec section 5, steps 4-6)."""
-    from worker.robot.ik import EPS_AXIS
-
+    rows with rho < EPS_AXIS take a from the hint (docs/specs/sew_ik.md §5, steps 4-6)."""
     rho = np.hypot(x, y)
     a = np.arctan2(sign * y, sign * x)
     b = np.arctan2(rho, z)
@@ -77,15 +73,13 @@ def _pair(x, y, z, hint, sign):
 
 
 def solve_base_batch(
-    ik: SewIK, C: np.ndarray, psi: np.ndarray, hint: np.ndarray
+    ik: IKSetup, C: np.ndarray, psi: np.ndarray, hint: np.ndarray
 ) -> tuple[np.ndarray, tuple[np.ndarray, ...]]:
     """(status (N,) int8, base joints q1..q7 as seven (N,) arrays) from components C (16, N)."""
-    from worker.robot.ik import REACH_MIN, REACH_TOL, IKStatus
-
     D_SE, D_EW = model.D_SE, model.D_EW
     r0, r1, r2, r3, r4, r5, r6, r7, r8 = C[0], C[1], C[2], C[4], C[5], C[6], C[8], C[9], C[10]
-    if ik._tool_rot:
-        a = ik._R_T7
+    if ik.tool.rotated:
+        a = ik.tool.R_T7
         r0, r1, r2, r3, r4, r5, r6, r7, r8 = (
             r0 * a[0] + r1 * a[3] + r2 * a[6], r0 * a[1] + r1 * a[4] + r2 * a[7],
             r0 * a[2] + r1 * a[5] + r2 * a[8], r3 * a[0] + r4 * a[3] + r5 * a[6],
@@ -93,7 +87,7 @@ def solve_base_batch(
             r6 * a[0] + r7 * a[3] + r8 * a[6], r6 * a[1] + r7 * a[4] + r8 * a[7],
             r6 * a[2] + r7 * a[5] + r8 * a[8],
         )  # fmt: skip
-    tx, ty, tz = ik._t
+    tx, ty, tz = ik.tool.p_WcT
     wx = C[3] - (r0 * tx + r1 * ty + r2 * tz)
     wy = C[7] - (r3 * tx + r4 * ty + r5 * tz)
     wz = C[11] - (r6 * tx + r7 * ty + r8 * tz) - model.D_BS
@@ -164,7 +158,7 @@ def solve_base_batch(
 
 
 def pair_values(
-    base: tuple[np.ndarray, ...], hint: np.ndarray, ik: SewIK
+    base: tuple[np.ndarray, ...], hint: np.ndarray, ik: IKSetup
 ) -> tuple[list[np.ndarray], list[np.ndarray]]:
     """Per joint j and flip bit: 14 values (each (N,)) as the in-limit 2*pi representative
     nearest q_ref, and 14 weighted squared distances to q_ref (inf outside the limits)."""
@@ -174,7 +168,7 @@ def pair_values(
         r = hint[j]
         lo, hi, w = ik.q_lo[j], ik.q_hi[j], ik.weights[j]
         for v in (a, flip):
-            if ik._narrow:
+            if ik.narrow:
                 ok = (v >= lo) & (v <= hi)
             else:
                 v = r + (np.remainder(v - r + _PI, _TWO_PI) - _PI)
@@ -192,15 +186,13 @@ def pair_values(
 
 
 def solve_batch(
-    ik: SewIK,
+    ik: IKSetup,
     X_BT: np.ndarray,
     psi: np.ndarray,
     q_ref: np.ndarray | None,
     validate: bool,
 ) -> IKBatch:
     """Implementation of SewIK.ik_batch."""
-    from worker.robot.ik import IKBatch, IKStatus
-
     C = _components(X_BT, validate)
     n = C.shape[1]
     ps = np.asarray(psi, dtype=np.float64)
@@ -219,7 +211,7 @@ def solve_batch(
             if not np.isfinite(qr).all():
                 raise ValueError("q_ref: contains NaN or inf")
     H = np.ascontiguousarray(qr.T)  # (7, N)
-    if ik._narrow and (np.abs(H) > _PI).any():
+    if ik.narrow and (np.abs(H) > _PI).any():
         H = np.where(np.abs(H) > _PI, np.remainder(H + _PI, _TWO_PI) - _PI, H)
     status, base = solve_base_batch(ik, C, ps, H)
     V, K = pair_values(base, H, ik)

@@ -1,21 +1,65 @@
-"""Result types of the SEW IK: status codes with UI reasons, single and batch results."""
+"""What the scalar SEW IK (ik.py) and its batch path (ik_batch.py) share: tolerances, the tool
+frame removal, status codes with UI reasons, single and batch results."""
 
 from __future__ import annotations
 
+import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from enum import IntEnum
 from functools import cached_property
-from typing import NamedTuple
+from typing import NamedTuple, Protocol
 
 import numpy as np
 
-# Which of the two values of each joint branch b uses (SEW_IK.md 6.2): joint j follows
+from worker.robot import model
+from worker.robot.sew import SewParams
+
+REACH_TOL = 1e-12  # m, slack on the reach test
+EPS_AXIS = 1e-14  # exact-degeneracy threshold for the spherical-pair hypot values
+REACH_MIN = abs(model.D_SE - model.D_EW)
+
+# Which of the two values of each joint branch b uses (docs/specs/sew_ik.md §6.2): joint j follows
 # i2 (q1, q2), i2^i4 (q3), i4 (q4), i4^i6 (q5), i6 (q6, q7).
 BRANCH_BITS = np.array(
     [[(b >> 2) & 1, (b >> 2) & 1, ((b >> 2) ^ (b >> 1)) & 1, (b >> 1) & 1,
       ((b >> 1) ^ b) & 1, b & 1, b & 1] for b in range(8)]
 )  # fmt: skip
 BRANCH_BITS.setflags(write=False)
+
+
+@dataclass(frozen=True)
+class ToolFrame:
+    """A tool frame T fixed on link_7, in the form the solvers remove it from a target X_BT:
+    R_B7 = R_BT R_T7 and p_BWc = p_BT - R_B7 p_WcT (Wc the wrist centre)."""
+
+    R_T7: tuple[float, ...]  # R_7T^T, row-major 9-tuple
+    rotated: bool  # R_7T is not the identity (else the rotation product is skipped)
+    p_WcT: tuple[float, float, float]  # wrist centre to T, in link_7 axes
+
+    @classmethod
+    def from_T12(cls, t: Sequence[float]) -> ToolFrame:
+        """From X_7T as a row-major 12-tuple (fastse3.T12)."""
+        R_T7 = (t[0], t[4], t[8], t[1], t[5], t[9], t[2], t[6], t[10])
+        rotated = R_T7 != (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
+        return cls(R_T7, rotated, (t[3], t[7], t[11] + model.D_W7))
+
+
+def narrow_limits(q_lo: Sequence[float], q_hi: Sequence[float]) -> bool:
+    """All limits within [-pi, pi]: every angle has one in-limit representative, no 2*pi
+    choice to make."""
+    return all(lo >= -math.pi and hi <= math.pi for lo, hi in zip(q_lo, q_hi, strict=True))
+
+
+class IKSetup(Protocol):
+    """What a solve reads of its solver besides the target (`ik.SewIK` has these)."""
+
+    sew: SewParams
+    tool: ToolFrame
+    q_lo: tuple[float, ...]
+    q_hi: tuple[float, ...]
+    weights: tuple[float, ...]
+    narrow: bool
 
 
 class IKStatus(IntEnum):
@@ -28,7 +72,7 @@ class IKStatus(IntEnum):
     JUMP_TOO_LARGE = 4
     FK_CHECK_FAILED = 5
     LOCK_CHECK_FAILED = 6
-    NO_SOLUTION_IN_LIMITS = 3  # alias of JOINT_LIMIT (spec name)
+    NO_SOLUTION_IN_LIMITS = 3  # alias of JOINT_LIMIT (docs/specs/sew_ik.md's name)
 
 
 REASONS = {

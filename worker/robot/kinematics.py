@@ -1,9 +1,9 @@
 """Forward kinematics of the bimanual iiwa 14: analytic (scalar floats, numpy batch) and pinocchio.
 
-The analytic model is SEW_IK.md section 2.3 with full-precision constants; it matches
+The analytic model is docs/specs/sew_ik.md §2.3 with full-precision constants; it matches
 pinocchio on the URDF (pi patched to full precision) to ~1e-15. Per-tick code calls
 `fk_chain`, which works on plain Python floats because small numpy arrays cost tens of
-microseconds per call (spec section 9); the numpy wrappers are for everyone else.
+microseconds per call (sew_ik.md §9); the numpy wrappers are for everyone else.
 """
 
 from __future__ import annotations

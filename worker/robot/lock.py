@@ -1,15 +1,15 @@
-"""Transform locking: the subordinate arm keeps the locked relative pose X_CS (SEW_IK.md section 7).
+"""Transform locking: the subordinate keeps the locked relative pose X_CS (docs/specs/sew_ik.md §7).
 
 engage(q14) latches X_CS = X_WGc^-1 X_WGs once, from the *commanded* configuration, and the
 subordinate's psi. Each step solves the control arm for the operator's target, derives the
 subordinate target from the control arm's *solved* pose (X_WGs = X_WGc(q_c') X_CS), solves it
 with the subordinate's own psi and checks the achieved relative pose against the latch.
 
-Failure policy (spec 7.3): by default any failure holds both arms, so the commanded relative
+Failure policy (sew_ik.md §7.3): by default any failure holds both arms, so the commanded relative
 pose stays exact to round-off at every tick. policy="hold_subordinate" matches the paper's
 wording (the control arm keeps moving, the subordinate holds) and breaks the lock while held.
 
-Re-entry (spec 7.4): after a hold, the commanded control pose (and both psi values) walk from
+Re-entry (sew_ik.md §7.4): after a hold, the commanded control pose (and both psi values) walk from
 the held pose toward the operator's target by at most v_max*dt, w_max*dt and psi_rate*dt per
 step, solving both arms at each intermediate pose. Never interpolate joints while locked.
 
@@ -30,6 +30,7 @@ from worker.robot.ik import IKStatus, SewIK, reason
 from worker.robot.sew import psi_from_points
 
 POLICIES = ("hold_both", "hold_subordinate")
+MAX_STEP = 0.3  # rad per 100 Hz tick: larger IK jumps are refused (branch flips)
 
 
 @dataclass(frozen=True)
@@ -38,7 +39,7 @@ class LockConfig:
 
     pos_tol: float = 1e-10  # achieved relative position vs the latch
     rot_tol: float = 1e-9  # achieved relative rotation vs the latch
-    max_step: float = 0.3  # per-joint jump guard per step (spec validation: 0.3 rad at 100 Hz)
+    max_step: float = MAX_STEP  # per-joint jump guard per step (sew_ik.md §6.3)
     policy: str = "hold_both"
     dt: float = 0.01  # step period used by the re-entry rate limit
     v_max: float = 0.25  # re-entry translation rate

@@ -2,7 +2,7 @@
 
 Task frame W: origin midway between the two arm bases at table height, +y toward the table,
 +z up. Both arms stand side by side, 0.50 m apart, yawed +90 deg so that each base's +x axis
-points along W's +y (toward the table). These are the layout of ../shared/SCENE_NOTES.md,
+points along W's +y (toward the table). These are the layout of docs/specs/scene.md,
 checked there for pick, carry and reach.
 
 Tool frame G sits at the gripper's grasp centre: the mechanical flange F is 0.045 m beyond the
@@ -32,7 +32,7 @@ Q_LO = -Q_HI
 # Datasheet velocity limits of the iiwa 14 R820 (the URDF's 10 rad/s is a placeholder).
 V_MAX = np.deg2rad([85.0, 85.0, 100.0, 75.0, 130.0, 135.0, 135.0])
 
-# Ideal product-of-exponentials geometry (SEW_IK.md section 2.2), metres.
+# Ideal product-of-exponentials geometry (docs/specs/sew_ik.md §2.2), metres.
 D_BS = 0.36  # base to shoulder S (joint 2 origin)
 D_SE = 0.42  # shoulder to elbow E (joint 4 origin)
 D_EW = 0.40  # elbow to wrist centre Wc (joint 6 origin)

@@ -4,7 +4,7 @@ The model is built at run time from pybullet_data's URDF: the arm's links and jo
 twice with `left_` / `right_` name prefixes under a common `world` link, mounted at
 model.X_WL0 / X_WR0, with a frame `left_G` / `right_G` at each grasp centre. By default the
 URDF's 11-digit pi constants are patched to full precision so pinocchio agrees with the analytic
-FK to ~1e-15 (unpatched: ~1e-11, SEW_IK.md section 2.1).
+FK to ~1e-15 (unpatched: ~1e-11, docs/specs/sew_ik.md §2.1).
 """
 
 from __future__ import annotations
@@ -130,7 +130,7 @@ class BimanualPinocchio:
         )  # type: ignore[return-value]
 
     def relative_jacobian(self, q14: object) -> np.ndarray:
-        """J_w = J_R^W - J_L^W (6, 14): WORLD twist of X_LR's variation (CURVATURE.md 6.3)."""
+        """J_w = J_R^W - J_L^W (6, 14): WORLD twist of X_LR's variation (curvature.md §6.3)."""
         J_l, J_r = self.jacobians(q14, "WORLD")
         return J_r - J_l
 
@@ -140,7 +140,7 @@ class BimanualPinocchio:
         """(H_l, H_r), each (6, 14, 14) with H[k, j, i] = d J[k, j] / d q_i, of the G frames.
 
         pinocchio 4.1 returns column-major tensor memory with C-order strides; it is
-        reinterpreted here (PITFALLS.md) and the layout is tested against finite differences.
+        reinterpreted here (docs/pitfalls.md) and the layout is tested against finite differences.
         """
         ref = _REF[reference]
         q = self._q(q14)

@@ -1,4 +1,4 @@
-"""Stereographic shoulder-elbow-wrist (SEW) angle psi of one arm (SEW_IK.md section 3).
+"""Stereographic shoulder-elbow-wrist (SEW) angle psi of one arm (docs/specs/sew_ik.md §3).
 
 psi is the signed angle about e_SW (shoulder -> wrist centre) from a reference direction
 e_ref(e_SW) to the elbow offset direction e_E. The stereographic reference field
@@ -9,16 +9,13 @@ is defined for every shoulder-to-wrist direction except the single pole e_SW = e
 
 Choice for this task (both arms, each in its own base frame B): e_t = -Bz, e_r = +By.
 The pole points straight down from the shoulder into link 1 and the pedestal/table: the
-wrist centre would have to be directly below the shoulder (0.36 m above the base plane),
-which within joint limits is approached no closer than 2.4 deg and only with the wrist below
-the table top (measured, spec 3.3); pick, carry and shelf poses are all in front of and above
-the base plane. For task poses over the table in front of the arms (W: y 0.4-0.8 m, z 0-0.5 m)
-the shoulder-to-wrist direction stays at least 73 deg from the pole with the gripper down,
-48 deg pointing sideways and 25 deg pointing forward at the table's near edge (tested). The
-conventional fixed-reference angle would instead be singular on a whole line through the
-shoulder (arm straight up is inside the workspace).
+wrist centre would have to be directly below the shoulder, which within joint limits happens
+only with the wrist below the table top, while every pick, carry and shelf pose is in front of
+and above the base plane, tens of degrees from the pole (tests/robot/test_sew.py; figures in
+docs/results.md, "Kinematics"). The conventional fixed-reference angle would instead be
+singular on a whole line through the shoulder (arm straight up is inside the workspace).
 
-Meaning of psi with these defaults (spec 3.3): reaching along +Bx (toward the table, W's +y),
+Meaning of psi with these defaults (sew_ik.md §3.3): reaching along +Bx (toward the table, W's +y),
 psi = +pi/2 is elbow up, 0 is elbow toward +By (W's -x), +-pi toward -By. A constant psi is
 not "elbow up" everywhere. psi is undefined (nan) with a straight elbow.
 """
@@ -131,7 +128,7 @@ def psi_of_q_batch(q: np.ndarray, p: SewParams = DEFAULT_SEW) -> np.ndarray:
 
 
 def conventional_psi(q7: object, e_r: Sequence[float] = (0.0, 0.0, 1.0)) -> float:
-    """Conventional SEW angle (fixed reference e_r projected), for comparison only (spec 3.2)."""
+    """Conventional SEW angle (fixed reference e_r projected), for comparison (sew_ik.md §3.2)."""
     from worker.robot.kinematics import fk_chain
 
     q = as_vector(q7, 7, "q7")

@@ -27,14 +27,16 @@ from dataclasses import dataclass
 import numpy as np
 import pybullet as p
 
+from control.vocab import CAMERA_NAMES, LEFT, RIGHT, SCENE_CAMERAS, WRIST_CAMERAS
 from worker.sim.scene import Scene
 
-SCENE_CAMERAS = {
-    "cam_front": ((0.0, 1.55, 1.10), (0.0, 0.38, 0.22)),
-    "cam_side": ((1.05, 0.95, 1.05), (0.0, 0.38, 0.18)),
+_FRONT, _SIDE = SCENE_CAMERAS
+# Scene cameras: (eye, look-at point) in W. Wrist cameras: the arm whose link_7 carries them.
+SCENE_EYE_TARGET: dict[str, tuple[tuple[float, ...], tuple[float, ...]]] = {
+    _FRONT: ((0.0, 1.55, 1.10), (0.0, 0.38, 0.22)),
+    _SIDE: ((1.05, 0.95, 1.05), (0.0, 0.38, 0.18)),
 }
-WRIST_CAMERAS = {"cam_wrist_left": 0, "cam_wrist_right": 1}
-CAMERA_NAMES = ("cam_front", "cam_side", "cam_wrist_left", "cam_wrist_right")
+WRIST_ARM: dict[str, int] = dict(zip(WRIST_CAMERAS, (LEFT, RIGHT), strict=True))
 SCENE_FOV = 55.0
 WRIST_FOV = 75.0
 P_7C_EYE = np.array([0.045, 0.0, 0.09])  # wrist camera eye in link_7
@@ -91,15 +93,16 @@ class Cameras:
             for n in self.config.names
         }
         self._static_view = {
-            n: c.computeViewMatrix(eye, tgt, (0, 0, 1)) for n, (eye, tgt) in SCENE_CAMERAS.items()
+            n: c.computeViewMatrix(eye, tgt, (0, 0, 1))
+            for n, (eye, tgt) in SCENE_EYE_TARGET.items()
         }
 
     def eye_target_up(self, name: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        if name in SCENE_CAMERAS:
-            eye, tgt = SCENE_CAMERAS[name]
+        if name in SCENE_EYE_TARGET:
+            eye, tgt = SCENE_EYE_TARGET[name]
             return np.asarray(eye), np.asarray(tgt), np.array([0.0, 0, 1])
         c = self.scene.client
-        s = c.getLinkState(self.scene.arms[WRIST_CAMERAS[name]], 6, computeForwardKinematics=True)
+        s = c.getLinkState(self.scene.arms[WRIST_ARM[name]], 6, computeForwardKinematics=True)
         R = np.asarray(c.getMatrixFromQuaternion(s[5])).reshape(3, 3)
         p0 = np.asarray(s[4])
         return p0 + R @ P_7C_EYE, p0 + R @ P_7C_TARGET, R[:, 1]

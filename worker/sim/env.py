@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from control.vocab import OBS_BOX_POSE, OBS_JOINTS, OBS_PREV_GRIP
 from worker.sim import layout
 from worker.sim.cameras import CameraConfig, Cameras
 from worker.sim.outcome import OutcomeConfig, OutcomeMonitor, Verdict, classify
@@ -107,11 +108,11 @@ class BimanualBoxEnv:
 
     def observe(self, images: bool = True) -> dict[str, np.ndarray]:
         obs: dict[str, np.ndarray] = {
-            "joints": self.scene.joints(),
-            "prev_grip": self._grip_cmd.copy(),
+            OBS_JOINTS: self.scene.joints(),
+            OBS_PREV_GRIP: self._grip_cmd.copy(),
         }
         if self.config.state:
-            obs["box_pose"] = self.scene.box_pose()
+            obs[OBS_BOX_POSE] = self.scene.box_pose()
         if images and self.cameras is not None:
             obs.update(self.cameras.render_all())
         return obs

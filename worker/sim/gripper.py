@@ -6,11 +6,12 @@ into the arm's URDF text (mesh paths made absolute) and cache the result in a te
 
 Gripper geometry, in the link_7 frame (z along the flange normal, fingers close along y):
 
-- flange F at z = 0.045; palm box 0.05 (x) x 0.15 (y) x 0.075 (z) just below it (z 0.045..0.12);
+- flange F at z = 0.045 (`worker.robot.model.FLANGE_OFFSET`); palm box 0.05 (x) x 0.15 (y)
+  x 0.075 (z) just below it (z 0.045..0.12);
 - two prismatic fingers, 0.02 (x) x 0.015 (y) x 0.08 (z), hanging from the palm (z 0.12..0.20);
   joint value d in [0, FINGER_TRAVEL] is the gap of that finger's inner face from the centre
   plane (0 = closed onto the centre, 0.055 = open), so the opening is 2 d;
-- tool frame G at z = 0.045 + 0.115 = 0.16 (mid-finger), same rotation as link_7.
+- tool frame G at z = 0.045 + 0.115 = 0.16 (mid-finger, `model.X_7G`), same rotation as link_7.
 """
 
 from __future__ import annotations
@@ -21,10 +22,8 @@ import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
-import pybullet_data
+from worker.robot.model import FLANGE_OFFSET, iiwa_urdf_path
 
-FLANGE_Z = 0.045
-TOOL_OFFSET = 0.115
 PALM_SIZE = (0.05, 0.15, 0.075)
 FINGER_SIZE = (0.02, 0.015, 0.08)
 FINGER_TRAVEL = 0.055
@@ -41,21 +40,15 @@ FINGER_LINKS = (8, 9)  # (-y finger, +y finger)
 class GripperSpec:
     """Physical parameters of the finger drive and pads.
 
-    Default 9 N per finger (SCENE_NOTES: safety factor ~1.1 on the 2 kg box with mu 0.6): a
-    2 cm / 5 deg relative-pose offset drops the box in most carries, the study's premise. The
-    price: slow relative drift above ~0.5 cm drops it too, so the study's perturbation levels
-    (eta 0.0025 / 0.005, 1-2 cm drift) cannot be regenerated. At 16 N they can (50/50 and 47/50
-    kept, Table I within 10-30 % of the study's), but then a 2 cm / 5 deg offset no longer drops
-    the box (0/20). Datasets and evaluations record the force they ran with (`grip_force_n`).
+    Default 9 N per finger (friction safety factor ~1.1 on the 2 kg box): an abrupt relative-pose
+    offset drops the box, the study's premise, but so does slow drift; a firmer grip trades one
+    for the other, so the force is a world setting (docs/specs/scene.md, "The grip force
+    trade-off"; figures in docs/results.md, "Simulation and grippers").
     """
 
     finger_force: float = 9.0  # N, max force of each finger's drive
     finger_velocity: float = 0.1  # m/s, finger speed limit
     pad_friction: float = 1.0  # combined with the box's (product): 1.0 x 0.6
-
-
-def iiwa_urdf_path() -> Path:
-    return Path(pybullet_data.getDataPath()) / "kuka_iiwa" / "model.urdf"
 
 
 def _box_inertia(m: float, sx: float, sy: float, sz: float) -> str:
@@ -90,7 +83,7 @@ def gripper_urdf_fragment() -> str:
     joints = f"""
   <joint name="gripper_mount" type="fixed">
     <parent link="lbr_iiwa_link_7"/><child link="gripper_palm"/>
-    <origin xyz="0 0 {FLANGE_Z}"/>
+    <origin xyz="0 0 {FLANGE_OFFSET}"/>
   </joint>
   <joint name="gripper_finger_a_joint" type="prismatic">
     <parent link="gripper_palm"/><child link="gripper_finger_a"/>

@@ -1,8 +1,13 @@
 """Episode outcome: I full success, II single-gripper success, III box drop, IV full failure.
 
+This module owns the outcome conditions (`tilt`, `resting_on_target`, `lifted`, `on_table`,
+`fell_off`); both the final verdict and the rollout's early stop are built from them, so the
+two can never disagree on what "placed" or "dropped" means.
+
 `OutcomeMonitor` samples the scene during an episode (which fingers touch the box, the box pose,
 whether the box touches the target board); `classify` turns that record into a verdict plus the
 timestamps behind it, as a pure function so it can be tested on constructed records too.
+`EarlyStop` watches the same conditions live and says when the verdict can no longer change.
 
 Definitions (timestamps in seconds of simulated time):
 - a gripper *holds* the box when both of its fingers touch it; contact flicker shorter than
@@ -19,23 +24,15 @@ Verdict: never lifted -> IV; lifted and placed -> I if neither gripper lost the 
 
 from __future__ import annotations
 
-import enum
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from control.vocab import ARM_NAMES, Outcome
 from worker.sim import layout
 
-
-class Outcome(enum.IntEnum):
-    FULL_SUCCESS = 1
-    SINGLE_GRIPPER = 2
-    BOX_DROP = 3
-    FULL_FAILURE = 4
-
-    @property
-    def roman(self) -> str:
-        return ("I", "II", "III", "IV")[self.value - 1]
+REST_TOL = 0.01  # m: the box centre is "at" a resting height within this
+FELL_OFF_Z = -0.05  # m: a box centre below the table top has left the table
 
 
 @dataclass(frozen=True)
@@ -54,10 +51,6 @@ class Verdict:
     t_placed: float | None = None
     t_contact_lost: list[float | None] = field(default_factory=lambda: [None, None])
 
-    @property
-    def success(self) -> bool:
-        return self.outcome in (Outcome.FULL_SUCCESS, Outcome.SINGLE_GRIPPER)
-
     def to_dict(self) -> dict:
         d = asdict(self)
         d["outcome"] = self.outcome.roman
@@ -74,11 +67,46 @@ class EpisodeRecord:
     on_target: np.ndarray
 
 
-def _tilt(quat_xyzw: np.ndarray) -> np.ndarray:
+# -- the conditions (box poses (..., 7): x y z qx qy qz qw in W) -------------------------------
+
+
+def tilt(quat_xyzw: np.ndarray) -> np.ndarray:
     """Angle between the box z axis and W z, for (..., 4) quaternions."""
     x, y = quat_xyzw[..., 0], quat_xyzw[..., 1]
     cos_t = 1.0 - 2.0 * (x * x + y * y)
     return np.arccos(np.clip(cos_t, -1.0, 1.0))
+
+
+def resting_on_target(
+    box_pose: np.ndarray, on_target: np.ndarray, cfg: OutcomeConfig
+) -> np.ndarray:
+    """The box touches the target board, lies level, centred over it, at its resting height."""
+    bx, by, _ = layout.SHELF_BOARD
+    z_rest = layout.target_top() + layout.BOX_HALF_Z
+    return (
+        np.asarray(on_target, dtype=bool)
+        & (tilt(box_pose[..., 3:]) < cfg.max_tilt)
+        & (np.abs(box_pose[..., 0]) < bx / 2)
+        & (np.abs(box_pose[..., 1] - layout.SHELF_Y) < by / 2 + cfg.board_margin)
+        & (np.abs(box_pose[..., 2] - z_rest) < REST_TOL)
+    )
+
+
+def lifted(box_z: np.ndarray, held: np.ndarray, cfg: OutcomeConfig) -> np.ndarray:
+    """Some gripper holds the box and its centre is `lift_height` above the table rest."""
+    return (box_z > layout.BOX_HALF_Z + cfg.lift_height) & held
+
+
+def on_table(box_z: np.ndarray) -> np.ndarray:
+    """The box centre is within `REST_TOL` of (or below) its resting height on the table."""
+    return box_z < layout.BOX_HALF_Z + REST_TOL
+
+
+def fell_off(box_z: np.ndarray) -> np.ndarray:
+    return box_z < FELL_OFF_Z
+
+
+# -- the verdict over a whole episode -----------------------------------------------------------
 
 
 def _debounced(flag: np.ndarray, t: np.ndarray, debounce: float) -> np.ndarray:
@@ -104,22 +132,13 @@ def classify(rec: EpisodeRecord, cfg: OutcomeConfig | None = None) -> Verdict:
     cfg = cfg or OutcomeConfig()
     t = rec.t
     holds = np.column_stack([_debounced(rec.holds[:, a], t, cfg.debounce) for a in (0, 1)])
-    z = rec.box_pose[:, 2]
-    lifted = (z > layout.BOX_HALF_Z + cfg.lift_height) & holds.any(axis=1)
-    if not lifted.any():
+    up = lifted(rec.box_pose[:, 2], holds.any(axis=1), cfg)
+    if not up.any():
         return Verdict(Outcome.FULL_FAILURE, "box never lifted")
-    i_lift = int(np.argmax(lifted))
+    i_lift = int(np.argmax(up))
     t_lift = float(t[i_lift])
 
-    bx, by, _ = layout.SHELF_BOARD
-    top = layout.target_top()
-    resting = (
-        rec.on_target.astype(bool)
-        & (_tilt(rec.box_pose[:, 3:]) < cfg.max_tilt)
-        & (np.abs(rec.box_pose[:, 0]) < bx / 2)
-        & (np.abs(rec.box_pose[:, 1] - layout.SHELF_Y) < by / 2 + cfg.board_margin)
-        & (np.abs(z - (top + layout.BOX_HALF_Z)) < 0.01)
-    )
+    resting = resting_on_target(rec.box_pose, rec.on_target, cfg)
     placed = bool(resting[-1])
     t_placed = None
     i_placed = len(t)
@@ -133,19 +152,59 @@ def classify(rec: EpisodeRecord, cfg: OutcomeConfig | None = None) -> Verdict:
         gone = np.flatnonzero(~holds[i_lift:i_placed, a])
         if len(gone):
             lost[a] = float(t[i_lift + gone[0]])
-    names = ("left", "right")
+    who = [ARM_NAMES[a] for a in (0, 1) if lost[a] is not None]
     if not placed:
-        who = [names[a] for a in (0, 1) if lost[a] is not None]
         why = f"lifted at {t_lift:.2f} s, not on the target shelf at the end"
         if who:
             why += "; contact lost by " + ", ".join(who)
         return Verdict(Outcome.BOX_DROP, why, t_lift, None, lost)
-    if lost[0] is None and lost[1] is None:
+    if not who:
         return Verdict(Outcome.FULL_SUCCESS, "carried by both grippers and placed", t_lift,
                        t_placed, lost)  # fmt: skip
-    who = ", ".join(names[a] for a in (0, 1) if lost[a] is not None)
-    return Verdict(Outcome.SINGLE_GRIPPER, f"placed, but {who} lost the box on the way", t_lift,
-                   t_placed, lost)  # fmt: skip
+    return Verdict(Outcome.SINGLE_GRIPPER, f"placed, but {', '.join(who)} lost the box on the way",
+                   t_lift, t_placed, lost)  # fmt: skip
+
+
+# -- the same conditions, live -------------------------------------------------------------------
+
+
+class EarlyStop:
+    """Says when an episode's verdict is decided, fed one sample at a time.
+
+    Decided: the box has rested on the target board with no gripper touching it for `settle_s`
+    (placed and released: I or II can no longer change), or after a lift it has lain on the
+    table untouched for `settle_s` (III: a drop), or it fell off the table. The verdict itself
+    is always `classify` over the whole episode.
+    """
+
+    def __init__(self, settle_s: float, cfg: OutcomeConfig | None = None) -> None:
+        self.settle_s = settle_s
+        self.cfg = cfg or OutcomeConfig()
+        self.lifted = False
+        self._since: dict[str, float | None] = {"placed": None, "dropped": None}
+
+    def update(
+        self, t: float, holds: np.ndarray, box_pose: np.ndarray, on_target: bool
+    ) -> str | None:
+        """The stop reason once decided, else None; holds (2,) bool, box_pose (7,)."""
+        z = float(box_pose[2])
+        held = bool(np.any(holds))
+        if lifted(z, held, self.cfg):
+            self.lifted = True
+        if fell_off(z):
+            return "box fell off the table"
+        state = {
+            "placed": bool(resting_on_target(box_pose, on_target, self.cfg)) and not held,
+            "dropped": self.lifted and not held and on_table(z),
+        }
+        for name, now in state.items():
+            if not now:
+                self._since[name] = None
+            elif self._since[name] is None:
+                self._since[name] = t
+            elif t - self._since[name] >= self.settle_s - 1e-9:
+                return {"placed": "placed and released", "dropped": "box dropped"}[name]
+        return None
 
 
 class OutcomeMonitor:

@@ -2,7 +2,7 @@
 
 One `Scene` owns one physics client (no global state; several scenes can live in a process).
 Physics runs at 240 Hz with cone friction on, so the grasp holds by Coulomb friction only and a
-relative-pose error between the grippers matters (SCENE_NOTES). Arms are driven by joint
+relative-pose error between the grippers matters (docs/specs/scene.md). Arms are driven by joint
 position control with torque limits; fingers by force-limited position control, coupled by a
 gear constraint. The robot and the box are only placed at reset, never teleported later.
 Layout numbers: worker.sim.layout.
@@ -18,6 +18,7 @@ import pybullet as p
 import pybullet_utils.bullet_client as bc
 
 from worker.robot import model
+from worker.robot.geometry import quat_xyzw_yaw
 from worker.sim import gripper, layout
 
 # iiwa 14 R820 max joint torques (N m), datasheet.
@@ -46,6 +47,17 @@ class BoxPose2D:
     x: float
     y: float
     theta: float
+
+    @classmethod
+    def from_pose7(cls, pose7: np.ndarray) -> BoxPose2D:
+        """(x, y, yaw) of a 7-vector pose; the box is symmetric under a half turn, so the yaw
+        is folded into (-pi/2, pi/2] (what the demonstrator plans with)."""
+        theta = math.remainder(quat_xyzw_yaw(pose7[3:]), math.pi)
+        return cls(float(pose7[0]), float(pose7[1]), theta)
+
+    @property
+    def xyth(self) -> tuple[float, float, float]:
+        return self.x, self.y, self.theta
 
 
 def _quat_yaw(theta: float) -> tuple[float, float, float, float]:
