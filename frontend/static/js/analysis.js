@@ -40,43 +40,25 @@ function drawAnalysis(a) {
   document.getElementById("analysis-status").textContent = `${a.n_rollouts} rollouts, ${a.n_pairs} held knot points (KDE scale: ${a.divergence.K_mean.scale}).`;
 }
 
-async function renderAnalysisPanel(runId) {
-  const run = await api("GET", `/api/evals/${runId}`);
+// The run page's curvature panel: draw the stored analysis; the button runs one and draws it.
+function analysisPanel(run) {
   if (run.summary.analysis) drawAnalysis(run.summary.analysis);
+  const status = document.getElementById("analysis-status");
+  const jobView = document.getElementById("analysis-job");
   document.getElementById("analyze-btn").addEventListener("click", async () => {
-    try {
-      const job = await api("POST", "/api/jobs", { kind: "analyze_run", params: { run_id: runId } });
-      document.getElementById("analysis-status").textContent = `analysis job ${job.id} queued…`;
-      const poll = async () => {
-        const j = await api("GET", `/api/jobs/${job.id}`);
-        document.getElementById("analysis-status").textContent = `analysis job ${job.id}: ${j.state} ${j.message || ""}`;
-        if (j.state === "succeeded") { const r = await api("GET", `/api/evals/${runId}`); drawAnalysis(r.summary.analysis); return; }
-        if (j.state === "failed") { showNotice(`Analysis failed: ${(j.error || "").trim().split("\n").pop()}`); return; }
-        setTimeout(poll, 1000);
-      };
-      poll();
-    } catch (err) { showNotice(`Could not analyse: ${err.message}`); }
+    const job = await launchJob("analyze_run", { run_id: run.id });
+    if (!job) return;
+    status.textContent = `analysis job ${job.id} queued…`;
+    watchJob(job.id, {
+      name: "Analysis",
+      onUpdate: (j) => {
+        jobView.hidden = false;
+        showJob(jobView, j);
+        status.textContent = `analysis job ${j.id}: ${j.state} ${j.message || ""}`;
+      },
+      onDone: async (j) => {
+        if (j.state === "succeeded") drawAnalysis((await api("GET", `/api/evals/${run.id}`)).summary.analysis);
+      },
+    });
   });
-}
-
-// Across policies: each coefficient as mean ± sample std and range (the study's summary).
-function curvatureTable(runs) {
-  const done = runs.filter((r) => r.summary.analysis);
-  const get = (a, err, coef) => a.correlation[err][coef].statistic;
-  const cols = [["pos_err", "pearson"], ["pos_err", "spearman"], ["rot_err", "pearson"], ["rot_err", "spearman"]];
-  document.querySelector("#curv-table tbody").innerHTML = done.map((r) => {
-    const a = r.summary.analysis;
-    return `<tr data-run-id="${r.id}"><td>${escapeHtml(runLabel(r))}</td>${cols.map(([e, c]) => `<td>${fmtNum(get(a, e, c))}</td>`).join("")}
-      <td>${fmtNum(a.divergence.K_mean.js, 4)}</td><td>${fmtNum(a.divergence.K_max.js, 4)}</td></tr>`;
-  }).join("");
-  if (done.length < 2) return;
-  const cell = (vals) => {
-    const v = vals.filter((x) => x !== null && x !== undefined);
-    if (!v.length) return "<td>—</td>";
-    const m = v.reduce((s, x) => s + x, 0) / v.length;
-    const sd = v.length > 1 ? Math.sqrt(v.reduce((s, x) => s + (x - m) ** 2, 0) / (v.length - 1)) : 0;
-    return `<td>${fmtNum(m)} ± ${fmtNum(sd)} (${fmtNum(Math.min(...v))} to ${fmtNum(Math.max(...v))})</td>`;
-  };
-  document.querySelector("#curv-table tfoot").innerHTML = `<tr class="summary-row"><th>mean ± std (range), ${done.length} policies</th>${cols.map(([e, c]) => cell(done.map((r) => get(r.summary.analysis, e, c)))).join("")}
-    ${cell(done.map((r) => r.summary.analysis.divergence.K_mean.js))}${cell(done.map((r) => r.summary.analysis.divergence.K_max.js))}</tr>`;
 }

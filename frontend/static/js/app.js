@@ -1,4 +1,4 @@
-// Shared helpers: JSON requests with readable errors, and the page notice.
+// Shared helpers: JSON requests with readable errors, the page notice, form fields, page data.
 "use strict";
 
 function showNotice(text, kind) {
@@ -34,3 +34,11 @@ async function api(method, url, payload) {
 function escapeHtml(s) {
   return String(s).replace(/[&<>"']/g, (c) => ({ "&": "&amp;", "<": "&lt;", ">": "&gt;", '"': "&quot;", "'": "&#39;" })[c]);
 }
+
+function field(id) { return document.getElementById(id).value; }
+function numberField(id) { return Number(field(id)); }
+// A number, or undefined (left out of the JSON body) when the field is empty.
+function optionalNumber(id) { return field(id).trim() === "" ? undefined : numberField(id); }
+
+// The page's data: the data attributes of <main> (data-run-id -> pageData().runId).
+function pageData() { return document.querySelector("main").dataset; }

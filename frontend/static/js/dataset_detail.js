@@ -46,24 +46,33 @@ async function plotEpisode(id) {
   document.getElementById("plot-title").textContent = `${id}`;
 }
 
-document.getElementById("episodes-table").addEventListener("click", (ev) => {
-  const row = ev.target.closest("tr[data-episode-id]");
-  if (!row) return;
-  if (ev.target.classList.contains("lbl-save")) saveLabels(row);
-  if (ev.target.classList.contains("show-plot")) plotEpisode(row.getAttribute("data-episode-id"));
-});
+document.addEventListener("DOMContentLoaded", () => {
+  const datasetId = pageData().datasetId;
+  // A thumbnail the dataset has no images for is dropped (state-only datasets).
+  for (const img of document.querySelectorAll("#episodes-table img.thumb")) {
+    if (img.complete && img.naturalWidth === 0) img.remove();
+    else img.addEventListener("error", () => img.remove());
+  }
 
-document.getElementById("subset-form").addEventListener("submit", async (ev) => {
-  ev.preventDefault();
-  const body = {
-    name: document.getElementById("sub-name").value, n: Number(document.getElementById("sub-n").value),
-    mode: document.getElementById("sub-mode").value, seed: Number(document.getElementById("sub-seed").value),
-  };
-  try {
-    const ds = await api("POST", `/api/datasets/${DATASET_ID}/subset`, body);
-    window.location.href = `/datasets/${ds.id}`;
-  } catch (err) { showNotice(`Could not create subset: ${err.message}`); }
-});
+  document.getElementById("episodes-table").addEventListener("click", (ev) => {
+    const row = ev.target.closest("tr[data-episode-id]");
+    if (!row) return;
+    if (ev.target.classList.contains("lbl-save")) saveLabels(row);
+    if (ev.target.classList.contains("show-plot")) plotEpisode(row.getAttribute("data-episode-id"));
+  });
 
-const first = document.querySelector("#episodes-table tr[data-episode-id]");
-if (first) plotEpisode(first.getAttribute("data-episode-id"));
+  document.getElementById("subset-form").addEventListener("submit", async (ev) => {
+    ev.preventDefault();
+    const body = {
+      name: field("sub-name"), n: numberField("sub-n"), mode: field("sub-mode"),
+      seed: numberField("sub-seed"),
+    };
+    try {
+      const ds = await api("POST", `/api/datasets/${datasetId}/subset`, body);
+      window.location.href = `/datasets/${ds.id}`;
+    } catch (err) { showNotice(`Could not create subset: ${err.message}`); }
+  });
+
+  const first = document.querySelector("#episodes-table tr[data-episode-id]");
+  if (first) plotEpisode(first.getAttribute("data-episode-id"));
+});

@@ -59,7 +59,15 @@ function errorRow(run) {
   const w = run.summary.wilson_full_success || {};
   return `<tr data-run-id="${run.id}"><td><a href="/evaluation/${run.id}">${escapeHtml(runLabel(run))}</a></td>
     <td>${run.summary.n ?? ""}</td><td>${c.I || 0}/${c.II || 0}/${c.III || 0}/${c.IV || 0}</td>
-    <td>${run.summary.binary_success_rate !== undefined ? (100 * run.summary.binary_success_rate).toFixed(1) + "%" : ""}</td>
-    <td>${w.low !== undefined ? `${(100 * w.low).toFixed(1)}–${(100 * w.high).toFixed(1)}%` : ""}</td>
+    <td>${run.summary.binary_success_rate != null ? (100 * run.summary.binary_success_rate).toFixed(1) + "%" : ""}</td>
+    <td>${w.low != null ? `${(100 * w.low).toFixed(1)}–${(100 * w.high).toFixed(1)}%` : ""}</td>
     <td class="err-pos">${fmtMeanStd(e.pos_cm)}</td><td class="err-rot">${fmtMeanStd(e.rot_deg)}</td></tr>`;
+}
+
+// Outcome bars into `barsEl`, one error row per run into `rowsSelector`, error histograms.
+function showRunPlots(runs, barsEl, rowsSelector) {
+  successBars(barsEl, runs);
+  document.querySelector(rowsSelector).innerHTML = runs.map(errorRow).join("");
+  errorHistograms("hist-pos", runs, "pos_cm", "position error (cm)");
+  errorHistograms("hist-rot", runs, "rot_deg", "orientation error (deg)");
 }

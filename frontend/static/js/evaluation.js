@@ -1,0 +1,31 @@
+// Evaluation page: launch an evaluation (open its run page when it succeeds), compare runs.
+"use strict";
+
+document.addEventListener("DOMContentLoaded", () => {
+  const body = document.getElementById("eval-jobs-body");
+
+  document.getElementById("eval-form").addEventListener("submit", async (ev) => {
+    ev.preventDefault();
+    const sel = field("eval-policy");
+    const params = {
+      n_trials: numberField("eval-trials"), seed: numberField("eval-seed"),
+      processes: numberField("eval-procs"), max_duration_s: numberField("eval-limit"),
+      world: field("eval-world") || undefined, grip_force_n: optionalNumber("eval-grip"),
+    };
+    if (sel === "scripted") params.baseline = "scripted"; else params.policy_id = Number(sel);
+    const job = await launchJob("evaluate", params);
+    if (!job) return;
+    watchInTable(body, job, {
+      name: "Evaluation",
+      onDone: (j) => {
+        if (j.state === "succeeded" && j.result && j.result.run_id) window.location.href = `/evaluation/${j.result.run_id}`;
+      },
+    });
+  });
+
+  document.getElementById("compare-form").addEventListener("submit", (ev) => {
+    const ids = [...document.querySelectorAll(".cmp:checked")].map((c) => c.value);
+    if (!ids.length) { ev.preventDefault(); showNotice("Select runs to compare"); return; }
+    document.getElementById("compare-runs").value = ids.join(",");
+  });
+});
