@@ -5,12 +5,12 @@ BIN     := $(VENV)/bin
 STAMP   := $(VENV)/.installed
 PYTEST_ARGS ?=
 
-.PHONY: run test test-slow test-all bench lint format migrate clean-venv
+.PHONY: run test test-slow test-all bench lint format migrate clean-venv lcmtypes
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
-	# The CPU build of torch (see DEVELOPERS.md: a plain `torch` pulls a multi-GB CUDA build).
+	# The CPU build of torch (docs/pitfalls.md: a plain `torch` pulls a multi-GB CUDA build).
 	$(BIN)/pip install --quiet torch==2.13.0
 	$(BIN)/pip install --quiet -e '.[dev]'
 	touch $(STAMP)
