@@ -22,6 +22,9 @@ def get_queue(request: Request) -> JobQueue:
 
 
 def get_session(request: Request) -> Iterator[Session]:
+    """A session for the request. A route that writes commits it itself before returning:
+    the teardown runs in another pool thread, and a write lock held until a thread frees up
+    stalls every other writer (the 30 s stalls of issue 19)."""
     with session_scope(request.app.state.sessions) as session:
         yield session
 

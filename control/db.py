@@ -1,4 +1,5 @@
-"""Engine and session factories; SQLite gets WAL and foreign keys on every connection."""
+"""Engine and session factories; SQLite gets WAL, foreign keys and a busy timeout on every
+connection, and a pool as large as the threads that may hold a session at once."""
 
 from __future__ import annotations
 
@@ -10,24 +11,34 @@ from sqlalchemy import Engine, create_engine, event
 from sqlalchemy.orm import Session, sessionmaker
 
 MIGRATIONS_DIR = Path(__file__).resolve().parent.parent / "migrations"
+ROW_ID_MAX = 2**63 - 1  # the DB's integer range: a larger id can never name a row
+BUSY_TIMEOUT_S = 30.0
 
 
-def make_engine(url: str) -> Engine:
-    """Create an engine; for SQLite enable WAL (readers never block the worker) and FKs."""
+def make_engine(url: str, pool_size: int = 8, busy_timeout_s: float = BUSY_TIMEOUT_S) -> Engine:
+    """Create an engine whose pool holds `pool_size` connections (the app passes its thread
+    count: a request thread waiting on the pool while a finished one waits on a thread for
+    its commit is a deadlock that only the pool timeout ends). SQLite: WAL (readers never
+    block the worker), FKs, and a busy timeout so that concurrent writers queue."""
     if url.startswith("sqlite"):
-        engine = create_engine(url, connect_args={"check_same_thread": False, "timeout": 30})
+        engine = create_engine(
+            url,
+            connect_args={"check_same_thread": False, "timeout": busy_timeout_s},
+            pool_size=pool_size,
+            max_overflow=pool_size,
+        )
 
         @event.listens_for(engine, "connect")
         def _sqlite_pragmas(dbapi_conn, _record) -> None:  # noqa: ANN001
             cur = dbapi_conn.cursor()
             cur.execute("PRAGMA journal_mode=WAL")
             cur.execute("PRAGMA foreign_keys=ON")
-            cur.execute("PRAGMA busy_timeout=30000")
+            cur.execute(f"PRAGMA busy_timeout={int(busy_timeout_s * 1000)}")
             cur.execute("PRAGMA synchronous=NORMAL")
             cur.close()
 
         return engine
-    return create_engine(url, pool_pre_ping=True)
+    return create_engine(url, pool_pre_ping=True, pool_size=pool_size, max_overflow=pool_size)
 
 
 def make_session_factory(engine: Engine) -> sessionmaker[Session]:

@@ -6,32 +6,46 @@ parent's store is resolved by the worker), so the app creates it directly.
 
 from __future__ import annotations
 
+import shutil
 from pathlib import Path
+from typing import Annotated
 
-from fastapi import APIRouter, HTTPException
+from fastapi import APIRouter, Response
+from fastapi import Path as PathParam
 from fastapi.responses import FileResponse
 from sqlalchemy import func, select
+from sqlalchemy.exc import IntegrityError
 
 from app.deps import SessionDep, SettingsDep
-from app.schemas import DatasetDetail, DatasetPublic, EpisodeLabels, EpisodePublic, SubsetCreate
-from control.datasets import choose_subset, dataset_stats
-from control.models import Dataset, Episode
-from control.results import DatasetStats
+from app.errors import problem, responses
+from app.schemas import (
+    DatasetDetail,
+    DatasetPublic,
+    EpisodeLabels,
+    EpisodePublic,
+    SubsetCreate,
+)
+from control.datasets import choose_subset, make_subset, store_index
+from control.db import ROW_ID_MAX
+from control.models import Dataset, Episode, Job, JobState, Policy
+from control.queue import FAILED_KEY, dataset_name_taken
 
 router = APIRouter(prefix="/api", tags=["datasets"])
+DatasetId = Annotated[int, PathParam(ge=1, le=ROW_ID_MAX)]
+EpisodeId = Annotated[int, PathParam(ge=1, le=ROW_ID_MAX)]
 
 
 def _dataset_or_404(session: SessionDep, dataset_id: int) -> Dataset:
     ds = session.get(Dataset, dataset_id)
     if ds is None:
-        raise HTTPException(404, f"dataset {dataset_id} not found")
+        raise problem(404, f"dataset {dataset_id} not found", ["path", "dataset_id"])
     return ds
 
 
 def _episode_or_404(session: SessionDep, episode_id: int) -> Episode:
     ep = session.get(Episode, episode_id)
     if ep is None:
-        raise HTTPException(404, f"episode {episode_id} not found")
+        raise problem(404, f"episode {episode_id} not found", ["path", "episode_id"])
     return ep
 
 
@@ -48,89 +62,96 @@ def list_datasets(session: SessionDep) -> list[DatasetPublic]:
     return [dataset_public(session, d) for d in rows]
 
 
-@router.get("/datasets/{dataset_id}", response_model=DatasetDetail)
-def get_dataset(dataset_id: int, session: SessionDep) -> DatasetDetail:
+@router.get("/datasets/{dataset_id}", response_model=DatasetDetail, responses=responses(404))
+def get_dataset(dataset_id: DatasetId, session: SessionDep) -> DatasetDetail:
     ds = _dataset_or_404(session, dataset_id)
     base = dataset_public(session, ds)
     episodes = [EpisodePublic.model_validate(e) for e in ds.episodes]
     return DatasetDetail(**base.model_dump(), episodes=episodes)
 
 
-def subset_stats(episodes: list[Episode]) -> DatasetStats:
-    """Counts, lengths and Table I errors of the chosen episodes (not the parent's)."""
-    return dataset_stats(
-        [e.length for e in episodes],
-        [e.outcome_manual or e.outcome_auto for e in episodes],
-        [(e.attrs or {}).get("transport_error") or {} for e in episodes],
-    )
-
-
-@router.post("/datasets/{dataset_id}/subset", response_model=DatasetPublic, status_code=201)
-def create_subset(dataset_id: int, body: SubsetCreate, session: SessionDep) -> DatasetPublic:
+@router.post(
+    "/datasets/{dataset_id}/subset",
+    response_model=DatasetPublic,
+    status_code=201,
+    responses=responses(404, 409),
+)
+def create_subset(dataset_id: DatasetId, body: SubsetCreate, session: SessionDep) -> DatasetPublic:
+    """A dataset name that exists (in any case) or that a pending job reserved is a 409.
+    The name is checked again after the INSERT (SQLite then holds the write lock), so two
+    racing requests cannot both take it; the commit happens here, in the request's thread."""
     parent = _dataset_or_404(session, dataset_id)
-    if session.scalar(select(Dataset.id).where(Dataset.name == body.name)) is not None:
-        raise HTTPException(
-            422, [{"loc": ["body", "name"], "msg": f"a dataset named {body.name!r} exists"}]
-        )
+    taken = problem(409, f"a dataset named {body.name!r} exists", ["body", "name"])
+    if dataset_name_taken(session, body.name):
+        raise taken
     kept = [e for e in parent.episodes if e.include]
     if body.n > len(kept):
-        raise HTTPException(
-            422,
-            [{"loc": ["body", "n"], "msg": f"parent has only {len(kept)} included episodes"}],
-        )
+        raise problem(422, f"parent has only {len(kept)} included episodes", ["body", "n"])
     chosen = [kept[i] for i in choose_subset(range(len(kept)), body.n, body.mode, body.seed)]
-    subset = Dataset(
-        name=body.name,
-        kind="subset",
-        parent_id=parent.id,
-        store_path=parent.store_path,
-        params={"mode": body.mode, "n": body.n, "seed": body.seed},
-        world=parent.world,
-    )
-    session.add(subset)
-    session.flush()
-    for i, ep in enumerate(chosen):
-        session.add(
-            Episode(
-                dataset_id=subset.id,
-                index=i,
-                length=ep.length,
-                seed=ep.seed,
-                outcome_auto=ep.outcome_auto,
-                outcome_manual=ep.outcome_manual,
-                tags=list(ep.tags),
-                note=ep.note,
-                attrs={**ep.attrs, "parent_episode_id": ep.id, "store_index": store_index(ep)},
-            )
-        )
-    stats = subset_stats(chosen).model_copy(update={"derived_from": parent.id})
-    subset.stats = stats.model_dump(mode="json")
-    session.flush()
-    return dataset_public(session, subset)
+    params = {"mode": body.mode, "n": body.n, "seed": body.seed}
+    try:
+        subset = make_subset(session, parent, chosen, body.name, params)
+    except IntegrityError as err:  # the exact name, committed by a racing request
+        session.rollback()
+        raise taken from err
+    if dataset_name_taken(session, body.name, except_dataset=subset.id):
+        session.rollback()
+        raise taken
+    out = dataset_public(session, subset)
+    session.commit()
+    return out
 
 
-def store_index(ep: Episode) -> int:
-    """Row of this episode in the zarr store its dataset points at."""
-    return int(ep.attrs.get("store_index", ep.index))
+@router.delete(
+    "/datasets/{dataset_id}",
+    status_code=204,
+    responses=responses(404, 409),
+    response_class=Response,
+)
+def delete_failed_dataset(
+    dataset_id: DatasetId, session: SessionDep, settings: SettingsDep
+) -> Response:
+    """Remove what a job that failed for good left behind (rows and store). Only such a
+    dataset, and only while no subset or policy refers to it."""
+    ds = _dataset_or_404(session, dataset_id)
+    job = session.get(Job, ds.job_id) if ds.job_id else None
+    failed = FAILED_KEY in (ds.params or {}) or (job is not None and job.state == "failed")
+    if not failed:
+        raise problem(409, "only a dataset whose job failed can be deleted", ["path", "dataset_id"])
+    if job is not None and job.state in (JobState.queued.value, JobState.running.value):
+        raise problem(409, "its job is still running", ["path", "dataset_id"])
+    children = session.scalar(select(func.count(Dataset.id)).where(Dataset.parent_id == ds.id))
+    users = session.scalar(select(func.count(Policy.id)).where(Policy.dataset_id == ds.id))
+    if children or users:
+        raise problem(409, "subsets or policies refer to this dataset", ["path", "dataset_id"])
+    store = (settings.data_dir / ds.store_path).resolve() if ds.store_path else None
+    session.delete(ds)
+    session.commit()
+    root = settings.data_dir.resolve()
+    if store is not None and root in store.parents and store.exists():
+        shutil.rmtree(store.parent if store.name == "store.zarr" else store, ignore_errors=True)
+    return Response(status_code=204)
 
 
-@router.get("/datasets/{dataset_id}/episodes", response_model=list[EpisodePublic])
-def list_episodes(dataset_id: int, session: SessionDep) -> list[EpisodePublic]:
+@router.get(
+    "/datasets/{dataset_id}/episodes", response_model=list[EpisodePublic], responses=responses(404)
+)
+def list_episodes(dataset_id: DatasetId, session: SessionDep) -> list[EpisodePublic]:
     ds = _dataset_or_404(session, dataset_id)
     return [EpisodePublic.model_validate(e) for e in ds.episodes]
 
 
-@router.get("/episodes/{episode_id}", response_model=EpisodePublic)
-def get_episode(episode_id: int, session: SessionDep) -> EpisodePublic:
+@router.get("/episodes/{episode_id}", response_model=EpisodePublic, responses=responses(404))
+def get_episode(episode_id: EpisodeId, session: SessionDep) -> EpisodePublic:
     return EpisodePublic.model_validate(_episode_or_404(session, episode_id))
 
 
-@router.patch("/episodes/{episode_id}", response_model=EpisodePublic)
-def edit_labels(episode_id: int, body: EpisodeLabels, session: SessionDep) -> EpisodePublic:
+@router.patch("/episodes/{episode_id}", response_model=EpisodePublic, responses=responses(404))
+def edit_labels(episode_id: EpisodeId, body: EpisodeLabels, session: SessionDep) -> EpisodePublic:
     ep = _episode_or_404(session, episode_id)
     for field in body.model_fields_set:
         setattr(ep, field, getattr(body, field))
-    session.flush()
+    session.commit()  # in this thread: the write lock is never held while waiting for one
     return EpisodePublic.model_validate(ep)
 
 
@@ -139,21 +160,25 @@ def _artifact(settings: SettingsDep, ep: Episode, session: SessionDep, name: str
     user-supplied path component reaches the filesystem)."""
     ds = session.get(Dataset, ep.dataset_id)
     if ds is None or not ds.store_path:
-        raise HTTPException(404, "episode has no store")
+        raise problem(404, "episode has no store", ["path", "episode_id"])
     root = (settings.data_dir / ds.store_path).resolve()
     path = root / "artifacts" / f"{store_index(ep):06d}" / name
     if not path.is_file():
-        raise HTTPException(404, f"{name} not available for episode {ep.id}")
+        raise problem(404, f"{name} not available for episode {ep.id}", ["path", "episode_id"])
     return path
 
 
-@router.get("/episodes/{episode_id}/summary.json", response_class=FileResponse)
-def episode_summary(episode_id: int, session: SessionDep, settings: SettingsDep):  # noqa: ANN201
+@router.get(
+    "/episodes/{episode_id}/summary.json", response_class=FileResponse, responses=responses(404)
+)
+def episode_summary(episode_id: EpisodeId, session: SessionDep, settings: SettingsDep):  # noqa: ANN201
     ep = _episode_or_404(session, episode_id)
     return FileResponse(_artifact(settings, ep, session, "summary.json"))
 
 
-@router.get("/episodes/{episode_id}/thumbnail.png", response_class=FileResponse)
-def episode_thumbnail(episode_id: int, session: SessionDep, settings: SettingsDep):  # noqa: ANN201
+@router.get(
+    "/episodes/{episode_id}/thumbnail.png", response_class=FileResponse, responses=responses(404)
+)
+def episode_thumbnail(episode_id: EpisodeId, session: SessionDep, settings: SettingsDep):  # noqa: ANN201
     ep = _episode_or_404(session, episode_id)
     return FileResponse(_artifact(settings, ep, session, "thumbnail.png"), media_type="image/png")

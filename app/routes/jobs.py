@@ -2,56 +2,68 @@
 
 from __future__ import annotations
 
-from fastapi import APIRouter, HTTPException, Query
+from typing import Annotated
+
+from fastapi import APIRouter, Body, HTTPException, Path, Query, Request
 from pydantic import ValidationError
 
 from app.deps import QueueDep
-from app.schemas import JobCreate, JobList, JobPublic
-from control.queue import InvalidReference, JobNotFound, UnknownJobKind, format_validation_error
+from app.errors import problem, responses
+from app.schemas import JobCreate, JobList, JobPublic, job_public
+from app.security import authenticated
+from control.db import ROW_ID_MAX
+from control.job_kinds import JOB_KINDS
+from control.queue import InvalidReference, JobNotFound, NameTaken, format_validation_error
 
 router = APIRouter(prefix="/api/jobs", tags=["jobs"])
-STATE_PATTERN = "^(queued|running|succeeded|failed|cancelled)$"
+STATE_PATTERN = "^(queued|running|succeeded|failed|cancelled|blocked)$"
+JobId = Annotated[int, Path(ge=1, le=ROW_ID_MAX)]
 
 
-@router.post("", response_model=JobPublic, status_code=201)
-def create_job(body: JobCreate, queue: QueueDep) -> JobPublic:
+@router.post("", response_model=JobPublic, status_code=201, responses=responses(409))
+def create_job(request: Request, body: Annotated[JobCreate, Body()], queue: QueueDep) -> JobPublic:
+    """Validate `params` against the kind's schema and its references, then enqueue. A
+    dataset name that exists or that a pending job reserved is a 409."""
+    params = body.params.model_dump(mode="json", exclude_unset=True)
     try:
-        job = queue.enqueue(body.kind, body.params)
-    except UnknownJobKind as err:
-        raise HTTPException(
-            422, [{"loc": ["body", "kind"], "msg": str(err), "type": "value_error"}]
-        ) from err
-    except ValidationError as err:
-        raise HTTPException(422, format_validation_error(err)) from err
+        job = queue.enqueue(body.kind, params)
+    except NameTaken as err:
+        raise problem(409, str(err), ["body", "params", err.field]) from err
     except InvalidReference as err:
-        detail = [{"loc": ["body", "params", err.field], "msg": str(err), "type": "value_error"}]
-        raise HTTPException(422, detail) from err
-    return JobPublic.model_validate(job)
+        raise problem(422, str(err), ["body", "params", err.field]) from err
+    except ValidationError as err:  # the worker's (lax) re-validation: stricter never passes it
+        raise HTTPException(422, format_validation_error(err)) from err
+    return job_public(job, authenticated(request))
 
 
 @router.get("", response_model=JobList)
 def list_jobs(
+    request: Request,
     queue: QueueDep,
     state: str | None = Query(default=None, pattern=STATE_PATTERN),
-    kind: str | None = None,
+    kind: str | None = Query(default=None, pattern="^(" + "|".join(JOB_KINDS) + ")$"),
     limit: int = Query(default=50, ge=1, le=1000),
-    offset: int = Query(default=0, ge=0),
+    offset: int = Query(default=0, ge=0, le=ROW_ID_MAX),
 ) -> JobList:
+    """Newest first; `total` counts the jobs matching `state` and `kind`."""
     jobs = queue.list(state=state, kind=kind, limit=limit, offset=offset)
-    return JobList(jobs=[JobPublic.model_validate(j) for j in jobs], total=queue.count(state))
+    full = authenticated(request)
+    return JobList(
+        jobs=[job_public(j, full) for j in jobs], total=queue.count(state=state, kind=kind)
+    )
 
 
-@router.get("/{job_id}", response_model=JobPublic)
-def get_job(job_id: int, queue: QueueDep) -> JobPublic:
+@router.get("/{job_id}", response_model=JobPublic, responses=responses(404))
+def get_job(request: Request, job_id: JobId, queue: QueueDep) -> JobPublic:
     try:
-        return JobPublic.model_validate(queue.get(job_id))
+        return job_public(queue.get(job_id), authenticated(request))
     except JobNotFound as err:
-        raise HTTPException(404, str(err)) from err
+        raise problem(404, str(err), ["path", "job_id"]) from err
 
 
-@router.post("/{job_id}/cancel", response_model=JobPublic)
-def cancel_job(job_id: int, queue: QueueDep) -> JobPublic:
+@router.post("/{job_id}/cancel", response_model=JobPublic, responses=responses(404))
+def cancel_job(request: Request, job_id: JobId, queue: QueueDep) -> JobPublic:
     try:
-        return JobPublic.model_validate(queue.cancel(job_id))
+        return job_public(queue.cancel(job_id), authenticated(request))
     except JobNotFound as err:
-        raise HTTPException(404, str(err)) from err
+        raise problem(404, str(err), ["path", "job_id"]) from err

@@ -5,17 +5,21 @@ from __future__ import annotations
 import datetime as dt
 import json
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any
 
-from fastapi import APIRouter, HTTPException
+from fastapi import APIRouter
+from fastapi import Path as PathParam
 from pydantic import BaseModel, ConfigDict
 from sqlalchemy import select
 
 from app.deps import SessionDep, SettingsDep
+from app.errors import problem, responses
+from control.db import ROW_ID_MAX
 from control.models import Job, Policy
 from control.world import WorldConfig
 
 router = APIRouter(prefix="/api/policies", tags=["policies"])
+PolicyId = Annotated[int, PathParam(ge=1, le=ROW_ID_MAX)]
 
 
 class PolicyPublic(BaseModel):
@@ -46,7 +50,7 @@ class TrainingCurves(BaseModel):
 def policy_or_404(session: SessionDep, policy_id: int) -> Policy:
     p = session.get(Policy, policy_id)
     if p is None:
-        raise HTTPException(404, f"policy {policy_id} not found")
+        raise problem(404, f"policy {policy_id} not found", ["path", "policy_id"])
     return p
 
 
@@ -77,13 +81,15 @@ def list_policies(session: SessionDep) -> list[PolicyPublic]:
     return [PolicyPublic.model_validate(p) for p in rows]
 
 
-@router.get("/{policy_id}", response_model=PolicyPublic)
-def get_policy(policy_id: int, session: SessionDep) -> PolicyPublic:
+@router.get("/{policy_id}", response_model=PolicyPublic, responses=responses(404))
+def get_policy(policy_id: PolicyId, session: SessionDep) -> PolicyPublic:
     return PolicyPublic.model_validate(policy_or_404(session, policy_id))
 
 
-@router.get("/{policy_id}/curves", response_model=TrainingCurves)
-def training_curves(policy_id: int, session: SessionDep, settings: SettingsDep) -> TrainingCurves:
+@router.get("/{policy_id}/curves", response_model=TrainingCurves, responses=responses(404))
+def training_curves(
+    policy_id: PolicyId, session: SessionDep, settings: SettingsDep
+) -> TrainingCurves:
     policy = policy_or_404(session, policy_id)
     job = session.get(Job, policy.job_id) if policy.job_id else None
     rd = run_dir(settings, policy)

@@ -53,7 +53,10 @@ def test_bad_jobs_get_422_naming_the_field(live_app, body, field):
 def test_unknown_ids_are_404(live_app):
     assert httpx.get(f"{live_app.url}/api/jobs/999").status_code == 404
     r = httpx.post(f"{live_app.url}/api/jobs/999/cancel")
-    assert r.status_code == 404 and "999" in r.json()["detail"]
+    assert r.status_code == 404
+    assert r.json()["detail"] == [
+        {"loc": ["path", "job_id"], "msg": "job 999 not found", "type": "not_found"}
+    ]
 
 
 def test_pages_render_with_navigation_and_local_plotly(live_app):
@@ -77,19 +80,21 @@ def test_non_loopback_without_token_is_refused_at_startup(data_dir):
 
 
 def test_token_required_for_mutations_beyond_loopback(settings):
-    exposed = settings.model_copy(update={"host": "0.0.0.0", "api_token": "s3cret"})
+    token = "s3cret-token-0123456789"
+    exposed = settings.model_copy(update={"host": "0.0.0.0", "api_token": token})
     with ThreadedServer(create_app(exposed)) as server:
         url = f"{server.url}/api/jobs"
         body = {"kind": "noop", "params": {}}
         assert httpx.post(url, json=body).status_code == 401
         bad = httpx.post(url, json=body, headers={"Authorization": "Bearer nope"})
         assert bad.status_code == 401
-        ok = httpx.post(url, json=body, headers={"Authorization": "Bearer s3cret"})
+        ok = httpx.post(url, json=body, headers={"Authorization": f"Bearer {token}"})
         assert ok.status_code == 201
-        assert httpx.post(url, json=body, headers={"X-API-Token": "s3cret"}).status_code == 201
+        assert httpx.post(url, json=body, headers={"X-API-Token": token}).status_code == 201
         assert httpx.get(url).json()["total"] == 2  # reads stay open
-        login = httpx.post(f"{server.url}/login", data={"token": "s3cret"})
-        assert login.status_code == 303 and "clab_token" in login.headers["set-cookie"]
+        login = httpx.post(f"{server.url}/login", data={"token": token})
+        assert login.status_code == 303 and "clab_session" in login.headers["set-cookie"]
+        assert token not in login.headers["set-cookie"]  # the cookie never holds the token
 
 
 def test_loopback_needs_no_token(live_app):

@@ -109,27 +109,29 @@ def test_subset_excludes_excluded_episodes_and_maps_store_rows(live_app, dataset
     too_many = httpx.post(f"{url}/api/datasets/{dataset_id}/subset", json={"name": "x", "n": 6})
     assert too_many.status_code == 422 and "n" in too_many.json()["detail"][0]["loc"]
     dup = httpx.post(f"{url}/api/datasets/{dataset_id}/subset", json={"name": "first3", "n": 1})
-    assert dup.status_code == 422 and "name" in dup.json()["detail"][0]["loc"]
+    assert dup.status_code == 409 and "name" in dup.json()["detail"][0]["loc"]
 
 
 @pytest.mark.parametrize(
-    ("kind", "params", "field"),
+    ("kind", "params", "field", "status"),
     [
-        ("generate_demos", {"name": "g", "n_episodes": 0}, "n_episodes"),
-        ("generate_demos", {"name": "g", "n_episodes": -5}, "n_episodes"),
-        ("generate_demos", {"name": "../escape"}, "name"),
-        ("generate_demos", {"name": "demo"}, "name"),  # taken
+        ("generate_demos", {"name": "g", "n_episodes": 0}, "n_episodes", 422),
+        ("generate_demos", {"name": "g", "n_episodes": -5}, "n_episodes", 422),
+        ("generate_demos", {"name": "../escape"}, "name", 422),
+        ("generate_demos", {"name": "demo"}, "name", 409),  # taken
+        ("generate_demos", {"name": " DEMO "}, "name", 409),  # the same name normalised
         (
             "perturb_dataset",
             {"source_dataset_id": 999, "name": "p", "eta": 0.001},
             "source_dataset_id",
+            422,
         ),
-        ("perturb_dataset", {"source_dataset_id": 1, "name": "p", "eta": -0.001}, "eta"),
+        ("perturb_dataset", {"source_dataset_id": 1, "name": "p", "eta": -0.001}, "eta", 422),
     ],
 )
-def test_dataset_job_params_422(live_app, dataset_id, kind, params, field):
+def test_dataset_job_params_rejected(live_app, dataset_id, kind, params, field, status):
     r = httpx.post(f"{live_app.url}/api/jobs", json={"kind": kind, "params": params})
-    assert r.status_code == 422, r.text
+    assert r.status_code == status, r.text
     assert any(field in d["loc"] for d in r.json()["detail"]), r.json()
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import signal
 from collections import Counter
 
@@ -120,8 +121,92 @@ def test_serve_stops_its_workers_on_sigterm_and_orphans_exit(data_dir):
     assert all(gone(p) for p in children), "workers outlived `app serve`"
 
 
-def test_worker_exits_when_its_parent_dies(settings, workers):
-    import os
+def pid_gone(pid: int) -> bool:
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().split()[2] == "Z"  # a zombie has exited
+    except FileNotFoundError:
+        return True
 
-    proc = workers.start("--parent-pid", str(os.getpid() + 10**6))  # a parent that is not ours
-    assert proc.wait(timeout=30) == 0
+
+def test_worker_exits_and_releases_its_job_when_its_parent_dies(settings, queue, data_dir):
+    """A real parent starts the worker and is SIGKILLed while the worker runs a job."""
+    import subprocess
+    import sys
+
+    from tests.conftest import REPO, worker_env
+
+    job = queue.enqueue("noop", {"seconds": 60.0, "steps": 600})
+    spawn = (
+        "import os, subprocess, sys, time\n"
+        "p = subprocess.Popen([sys.executable, '-m', 'worker', 'run', '--parent-pid', "
+        "str(os.getpid())])\n"
+        "print(p.pid, flush=True)\n"
+        "time.sleep(600)\n"
+    )
+    parent = subprocess.Popen(
+        [sys.executable, "-c", spawn], cwd=REPO, env=worker_env(data_dir),
+        stdout=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    worker_pid = int(parent.stdout.readline())
+    try:
+        wait_until(lambda: queue.get(job.id).state == "running", timeout=60, what="job to run")
+        parent.send_signal(signal.SIGKILL)
+        parent.wait(timeout=10)
+        wait_until(lambda: pid_gone(worker_pid), timeout=30, what="orphaned worker to exit")
+        released = queue.get(job.id)
+        assert released.state == "queued" and "released" in released.message
+    finally:
+        if not pid_gone(worker_pid):
+            os.kill(worker_pid, signal.SIGKILL)
+
+
+def test_serve_restarts_a_killed_worker_and_the_job_completes(data_dir, queue):
+    """SIGKILL the worker under `app serve`: the supervisor starts another, which takes the
+    job up again once its lease expires; nobody intervenes."""
+    import subprocess
+    import sys
+
+    import httpx
+
+    from tests.conftest import REPO, free_port, worker_env
+
+    port = free_port()
+    env = worker_env(data_dir, CLAB_PORT=str(port))
+    log_path = data_dir / "serve.log"
+    serve = subprocess.Popen(
+        [sys.executable, "-m", "app", "serve", "--workers", "1"], cwd=REPO, env=env,
+        stdout=subprocess.DEVNULL, stderr=log_path.open("w"),
+    )  # fmt: skip
+
+    def up() -> bool:
+        try:
+            return httpx.get(f"http://127.0.0.1:{port}/api/health", timeout=1).status_code == 200
+        except httpx.HTTPError:
+            return False
+
+    def children() -> list[int]:
+        out = subprocess.run(["pgrep", "-P", str(serve.pid)], capture_output=True, text=True)
+        return [int(p) for p in out.stdout.split() if not pid_gone(int(p))]
+
+    try:
+        url = f"http://127.0.0.1:{port}/api/jobs"
+        wait_until(up, timeout=60, what="app to serve")
+        wait_until(lambda: len(children()) == 1, timeout=60, what="the worker to start")
+        job = httpx.post(url, json={"kind": "noop", "params": {"seconds": 4, "steps": 40}})
+        job_id = job.json()["id"]
+        wait_until(lambda: queue.get(job_id).progress > 0.1, timeout=60, what="job to run")
+        (victim,) = children()
+        os.kill(victim, signal.SIGKILL)
+        wait_until(lambda: (c := children()) and c[0] != victim, timeout=30, what="a new worker")
+        final = wait_until(
+            lambda: (j := queue.get(job_id)).state in ("succeeded", "failed") and j,
+            timeout=90,
+            what="the job to finish",
+        )
+        assert final.state == "succeeded" and final.attempts == 2, final.error
+    finally:
+        serve.send_signal(signal.SIGTERM)
+        serve.wait(timeout=60)
+    log = log_path.read_text()
+    assert f"pid {victim}) exited with code -9" in log and "restarted as pid" in log, log

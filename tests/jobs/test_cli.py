@@ -43,6 +43,6 @@ def test_cli_bad_input_names_the_field(settings):
              "--eta", "0.001")  # fmt: skip
     assert r.returncode == 2 and "source_dataset_id" in r.stderr
     r = _cli(settings.data_dir, "train", "--dataset", "1", "--set", "train.nope=3")
-    assert r.returncode == 2
+    assert r.returncode == 2 and "train.nope" in r.stderr
     r = _cli(settings.data_dir, "curvature", "--dataset", "4", "--episode", "0")
     assert r.returncode == 2 and "dataset 4" in r.stderr

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from control.db import make_engine, make_session_factory, session_scope
 from control.models import EvalRun
@@ -42,7 +43,14 @@ def test_scripted_baseline_evaluation_then_curvature_analysis(settings, queue, w
     )
     assert analysis["n_pairs"] == 16 * held  # every held knot got a curvature value
     assert np.all(np.asarray(analysis["scatter"]["K"]) > 0)
-    assert -1 <= analysis["correlation"]["pos_err"]["pearson"]["statistic"] <= 1
+    # the reported correlation is the one the knots give (every pair is in the scatter here)
+    from scipy.stats import pearsonr
+
+    scatter = analysis["scatter"]
+    assert len(scatter["K"]) == analysis["n_pairs"]
+    expected = pearsonr(scatter["K"], scatter["pos_cm"]).statistic
+    reported = analysis["correlation"]["pos_err"]["pearson"]["statistic"]
+    assert np.isfinite(expected) and reported == pytest.approx(expected, abs=1e-9)
 
 
 def test_policy_is_evaluated_in_its_training_world_unless_asked(settings):

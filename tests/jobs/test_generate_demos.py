@@ -43,8 +43,20 @@ def test_generate_small_dataset_store_db_and_artifacts_agree(settings, queue, wo
         stream = load_stream(store.path, e.index)
         assert stream["q_cmd"].shape[1] == 14 and len(stream["t"]) > e.length
         assert (episode_dir(store.path, e.index) / "thumbnail.png").stat().st_size > 100
-    # per-episode seeds are distinct and reproducible from the dataset seed
+    # per-episode seeds derive from the dataset seed alone, and a seed reproduces its episode:
+    # a fresh demonstrator run in the dataset's world records the same actions bit for bit
+    from control.job_kinds import GenerateDemosParams
+    from worker.jobs.datasets import _make_demonstrator, episode_seed
+
+    assert [e.seed for e in eps] == [episode_seed(3, k) for k in range(2)]
     assert len({e.seed for e in eps}) == 2
+    world = GenerateDemosParams(name="tiny", seed=3).dataset_world()
+    demo = _make_demonstrator(world)
+    try:
+        again = demo.run(seed=eps[1].seed, distribution="train")
+    finally:
+        demo.env.close()
+    assert np.array_equal(again.data["actions"], store.episode(1)["actions"])
 
 
 def test_worker_killed_mid_generation_leaves_store_and_db_consistent(settings, queue, workers):

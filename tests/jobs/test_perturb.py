@@ -73,30 +73,68 @@ def test_eta_zero_regeneration_reproduces_the_source_exactly(source_episode):
     assert attrs["outcome"]["outcome"] == ep.attrs["outcome"]["outcome"]
 
 
-def test_transport_error_grows_with_eta(source_episode):
+def knot_data(q_cmd: np.ndarray, transport: np.ndarray, idx: np.ndarray) -> dict:
+    """Noisy teleop-rate commands scored as a dataset would be (actions at the knots)."""
+    return {"actions": q_cmd[idx], "joints": q_cmd[idx], "teleop_lock": transport[idx]}
+
+
+def test_transport_error_matches_the_ou_closed_form():
+    """Right arm perturbed, left arm still: the commanded X_LR position error at knot k is
+    |Z(t_k) - Z(t_a)| exactly (a: the first transport knot), and its mean over paths is the
+    chi-3 mean 2 sqrt(2/pi) sqrt(v) with v = s2(t) + s2(s) - 2 exp(-alpha (t - s)) s2(s) per
+    component, s2(t) = eta^2 (1 - exp(-2 alpha t)) / (2 alpha) (OU from Z = 0)."""
     from worker.data.stats import episode_transport_error
-    from worker.demos.perturb import perturb_commands
+    from worker.sim.scene import Q_HOME
+
+    alpha, eta, dt, n, every, paths = 0.5, 0.005, 0.01, 300, 10, 120
+    q = np.tile(np.array(Q_HOME * 2), (n, 1))
+    transport = np.ones(n, dtype=bool)
+    idx = np.arange(0, n, every)
+    mask = np.append(transport[idx][1:], False)  # knots whose action is in transport
+    scored, exact = [], []
+    for seed in range(paths):
+        out = perturb_commands(
+            q, transport, (1,), eta=eta, alpha=alpha, dt=dt, rng=np.random.default_rng(seed)
+        )
+        assert out.ik_failures == 0
+        err = episode_transport_error(knot_data(out.q_cmd, transport, idx))
+        scored.append(err["commanded"]["pos_cm_mean"])
+        Zk = out.Z[idx, 1, :3][mask]
+        exact.append(100 * np.linalg.norm(Zk - Zk[0], axis=1).mean())
+    scored, exact = np.array(scored), np.array(exact)
+    assert np.allclose(scored, exact, rtol=0, atol=1e-7)  # the metric sees exactly the noise
+    t = dt * (idx[mask] + 1)  # Z at stream index i has advanced i + 1 steps
+    s0 = t[0]
+
+    def var(x: np.ndarray | float) -> np.ndarray:
+        return eta**2 * (1 - np.exp(-2 * alpha * np.asarray(x))) / (2 * alpha)
+
+    v = var(t) + var(s0) - 2 * np.exp(-alpha * (t - s0)) * var(s0)
+    expected = 100 * (2 * np.sqrt(2 / np.pi) * np.sqrt(v)).mean()
+    se = scored.std(ddof=1) / np.sqrt(paths)
+    assert abs(scored.mean() - expected) < 4 * se, (scored.mean(), expected, se)
+    assert se < 0.1 * expected  # the check has the power to see a 40 % error
+
+
+def test_transport_error_is_linear_in_eta(source_episode):
+    """One arm perturbed: the same noise draw scaled by eta moves X_LR by exactly that scale."""
+    from worker.data.stats import episode_transport_error
 
     _, ep = source_episode
     transport = np.asarray(ep.stream["lock"], dtype=bool)
+    idx = np.searchsorted(ep.stream["t"], np.arange(len(ep.data["actions"])) / 10.0)
+    idx = np.minimum(idx, len(ep.stream["q_cmd"]) - 1)
     errs = []
-    for eta in (0.001, 0.0025, 0.005):
-        e = []
-        for seed in range(4):
-            out = perturb_commands(
-                ep.stream["q_cmd"], transport, (0, 1), eta, 0.01, 0.01,
-                np.random.default_rng(seed),
-            )  # fmt: skip
-            # score the noisy commands as a dataset would (actions at the knots)
-            idx = np.searchsorted(ep.stream["t"], np.arange(len(ep.data["actions"])) / 10.0)
-            idx = np.minimum(idx, len(out.q_cmd) - 1)
-            data = {"actions": out.q_cmd[idx], "joints": out.q_cmd[idx],
-                    "teleop_lock": transport[idx]}  # fmt: skip
-            e.append(episode_transport_error(data)["commanded"]["pos_cm_mean"])
-        errs.append(np.mean(e))
-    assert errs[0] < errs[1] < errs[2]
-    # linear in eta: the ratio of errors follows the ratio of etas within sampling noise
-    assert 3.0 < errs[2] / errs[0] < 7.0
+    for eta in (0.001, 0.005):
+        out = perturb_commands(
+            ep.stream["q_cmd"], transport, (1,), eta=eta, alpha=0.01, dt=0.01,
+            rng=np.random.default_rng(3),
+        )  # fmt: skip
+        assert out.ik_failures == 0
+        data = knot_data(out.q_cmd, transport, idx)
+        errs.append(episode_transport_error(data)["commanded"]["pos_cm_mean"])
+    assert errs[0] > 0
+    assert errs[1] / errs[0] == pytest.approx(5.0, rel=1e-6)
 
 
 def test_perturb_dataset_job_eta_zero_copies_and_reports(settings, queue, workers):
