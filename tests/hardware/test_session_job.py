@@ -1,0 +1,60 @@
+"""The hardware_session job in a real worker process, through the app's API: live status of the
+simulated cell (in-process memq://, no network), the dashboard's e-stop, the session log."""
+
+from __future__ import annotations
+
+import time
+
+import httpx
+import pytest
+
+from tests.conftest import wait_until
+from tests.hardware.conftest import RT_PRIORITY
+from worker.hardware import session_log
+from worker.hardware.lcmtypes.drake import lcmt_iiwa_command
+
+
+def test_session_streams_shows_status_and_estops(queue, workers, data_dir) -> None:
+    workers.start()
+    job = queue.enqueue("hardware_session", {"simulated": True, "realtime_priority": RT_PRIORITY})
+
+    def streaming():
+        live = queue.get(job.id).live
+        return live if live and live.get("status") == "streaming" else None
+
+    wait_until(streaming, timeout=90, what="a streaming session")
+    time.sleep(1.0)
+    live = queue.get(job.id).live
+    devices = {d["name"]: d for d in live["watchdog"]["devices"]}
+    assert sorted(devices) == ["iiwa left", "iiwa right", "wsg left", "wsg right"]
+    assert devices["iiwa left"]["rate_hz"] == pytest.approx(200, rel=0.1)
+    assert devices["wsg right"]["rate_hz"] == pytest.approx(20, rel=0.2)
+    assert live["estop"] is None and live["stats"]["sent"] > 100
+    assert live["log"] == f"hardware/session_{job.id:06d}.lcmlog"
+
+    t_estop = time.time()
+    queue.cancel(job.id)  # what the page's e-stop (POST /api/hardware/sessions/{id}/estop) does
+    wait_until(lambda: queue.get(job.id).state == "cancelled", timeout=30, what="the end")
+
+    log = session_log.read(data_dir / live["log"])
+    report = session_log.check(log)
+    assert report["ok"], report
+    # Commanding stopped soon after the e-stop request: the next beat plus the hold.
+    last = max(log.stream("IIWA_COMMAND_LEFT").t_log) * 1e-6
+    assert last - t_estop < 0.5
+    assert isinstance(log.stream("IIWA_COMMAND_LEFT").messages[-1], lcmt_iiwa_command)
+
+
+def test_page_estop_route_and_validation(live_app, queue) -> None:
+    page = httpx.get(f"{live_app.url}/hardware", timeout=10)
+    assert page.status_code == 200
+    assert "E-STOP" in page.text and ">Hardware</a>" in page.text
+    job = queue.enqueue("hardware_session", {"simulated": True})  # no worker: stays queued
+    listed = httpx.get(f"{live_app.url}/api/hardware/sessions", timeout=10).json()
+    assert [s["job"]["id"] for s in listed] == [job.id]
+    r = httpx.post(f"{live_app.url}/api/hardware/sessions/{job.id}/estop", timeout=10)
+    assert r.status_code == 200 and r.json()["job"]["state"] == "cancelled"
+    assert httpx.post(f"{live_app.url}/api/hardware/sessions/999/estop").status_code == 404
+    bad = {"kind": "hardware_session", "params": {"suffix_left": "_A", "suffix_right": "_A"}}
+    r = httpx.post(f"{live_app.url}/api/jobs", json=bad)
+    assert r.status_code == 422 and "suffix" in r.text
