@@ -5,7 +5,7 @@ BIN     := $(VENV)/bin
 STAMP   := $(VENV)/.installed
 PYTEST_ARGS ?=
 
-.PHONY: run test test-slow test-all bench lint format migrate clean-venv lcmtypes
+.PHONY: run test test-slow test-all fuzz bench lint format migrate clean-venv lcmtypes
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -32,6 +32,11 @@ test-slow: $(STAMP)
 test-all: $(STAMP)
 	$(BIN)/python -m pytest -m '' $(PYTEST_ARGS)
 
+## Schemathesis, every check, against `app serve` on a seeded temporary DB; fails on any 5xx or
+## schema violation. FUZZ_SECONDS (default 300) bounds it; FUZZ_SEED replays a run.
+fuzz: $(STAMP)
+	$(BIN)/python -m tests.app.fuzz
+
 ## Benchmarks: print figures and ratios against baselines measured in the same run.
 bench: $(STAMP)
 	@set -e; for b in bench/bench_*.py; do echo "== $$b"; $(BIN)/python $$b; done
@@ -43,6 +48,10 @@ lint: $(STAMP)
 format: $(STAMP)
 	$(BIN)/ruff format .
 	$(BIN)/ruff check --fix .
+
+## Regenerate Drake's LCM types (worker/hardware/lcmtypes/drake) with lcm-gen.
+lcmtypes: $(STAMP)
+	$(BIN)/python -m worker.hardware.lcmtypes.generate
 
 clean-venv:
 	rm -rf $(VENV)

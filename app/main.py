@@ -2,15 +2,19 @@
 
 from __future__ import annotations
 
+from collections.abc import AsyncIterator
+from contextlib import asynccontextmanager
 from pathlib import Path
 
+import anyio.to_thread
 from fastapi import FastAPI
 from fastapi.responses import FileResponse
 from fastapi.staticfiles import StaticFiles
 from fastapi.templating import Jinja2Templates
 
-from app.routes import datasets, evals, health, jobs, pages, policies, teleop
-from app.security import TokenMiddleware
+from app import errors
+from app.routes import datasets, evals, hardware, health, jobs, pages, policies, studies, teleop
+from app.security import GuardMiddleware, LoginLimiter
 from control.db import make_engine, make_session_factory
 from control.queue import JobQueue
 from control.settings import Settings
@@ -29,10 +33,23 @@ def plotly_js_path() -> Path:
 def create_app(settings: Settings | None = None) -> FastAPI:
     settings = settings or Settings()
     settings.ensure_dirs()
-    engine = make_engine(settings.db_url)
+    # every request thread may hold a session (and its dependency's commit needs a thread):
+    # the pool is as large as the thread pool, so no thread waits on a connection
+    engine = make_engine(settings.db_url, pool_size=settings.http_threads)
     sessions = make_session_factory(engine)
 
-    app = FastAPI(title="Constraint Lab", version="0.1.0", docs_url="/docs")
+    @asynccontextmanager
+    async def lifespan(_app: FastAPI) -> AsyncIterator[None]:
+        anyio.to_thread.current_default_thread_limiter().total_tokens = settings.http_threads
+        yield
+
+    app = FastAPI(
+        title="Constraint Lab",
+        version="0.1.0",
+        docs_url="/docs",
+        lifespan=lifespan,
+        responses=errors.responses(400, 401, 413),
+    )
     app.state.settings = settings
     app.state.engine = engine
     app.state.sessions = sessions
@@ -40,8 +57,10 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     templates = Jinja2Templates(directory=str(FRONTEND / "templates"))
     templates.env.globals.update(OUTCOMES=OUTCOMES, OUTCOME_NAMES=OUTCOME_NAMES)
     app.state.templates = templates
+    app.state.login_limiter = LoginLimiter(settings.login_attempts_per_minute)
 
-    app.add_middleware(TokenMiddleware)
+    errors.install(app)
+    app.add_middleware(GuardMiddleware)
     app.mount("/static", StaticFiles(directory=str(FRONTEND / "static")), name="static")
     plotly_js = plotly_js_path()
 
@@ -49,6 +68,6 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     def plotly_bundle() -> FileResponse:
         return FileResponse(plotly_js, media_type="text/javascript")
 
-    for module in (health, jobs, datasets, policies, evals, teleop, pages):
+    for module in (health, jobs, datasets, policies, evals, studies, teleop, hardware, pages):
         app.include_router(module.router)
     return app

@@ -9,7 +9,9 @@ from collections.abc import Iterable, Sequence
 from typing import Any, Literal
 
 import numpy as np
+from sqlalchemy.orm import Session
 
+from control.models import Dataset, Episode
 from control.results import DatasetStats
 
 SubsetMode = Literal["first", "random"]
@@ -51,3 +53,52 @@ def dataset_stats(
             stats[f"{prefix}_{name}_mean"] = float(vals.mean()) if vals.size else None
             stats[f"{prefix}_{name}_std"] = float(vals.std()) if vals.size else None
     return DatasetStats(**stats)
+
+
+def store_index(ep: Episode) -> int:
+    """Row of this episode in the zarr store its dataset points at."""
+    return int(ep.attrs.get("store_index", ep.index))
+
+
+def subset_stats(episodes: Sequence[Episode]) -> DatasetStats:
+    """Counts, lengths and Table I errors of the chosen episodes (not the parent's)."""
+    return dataset_stats(
+        [e.length for e in episodes],
+        [e.outcome_manual or e.outcome_auto for e in episodes],
+        [(e.attrs or {}).get("transport_error") or {} for e in episodes],
+    )
+
+
+def make_subset(
+    s: Session, parent: Dataset, chosen: Sequence[Episode], name: str, params: dict[str, Any]
+) -> Dataset:
+    """A subset view of `parent` holding `chosen` (in that order), with its own stats; the
+    rows point at the parent's store, so nothing is copied."""
+    subset = Dataset(
+        name=name,
+        kind="subset",
+        parent_id=parent.id,
+        store_path=parent.store_path,
+        params=params,
+        world=parent.world,
+    )
+    s.add(subset)
+    s.flush()
+    for i, ep in enumerate(chosen):
+        s.add(
+            Episode(
+                dataset_id=subset.id,
+                index=i,
+                length=ep.length,
+                seed=ep.seed,
+                outcome_auto=ep.outcome_auto,
+                outcome_manual=ep.outcome_manual,
+                tags=list(ep.tags),
+                note=ep.note,
+                attrs={**ep.attrs, "parent_episode_id": ep.id, "store_index": store_index(ep)},
+            )
+        )
+    stats = subset_stats(chosen).model_copy(update={"derived_from": parent.id})
+    subset.stats = stats.model_dump(mode="json")
+    s.flush()
+    return subset

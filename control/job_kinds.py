@@ -12,11 +12,13 @@ from pydantic import (
     BaseModel,
     ConfigDict,
     Field,
+    StringConstraints,
     ValidationInfo,
     field_validator,
     model_validator,
 )
 
+from control.db import ROW_ID_MAX
 from control.policy_config import ConfigError, PresetName, make_config
 from control.world import DEFAULT_WORLD, WorldConfig, WorldName, resolve_world, set_fields
 
@@ -57,7 +59,9 @@ class SelftestParams(JobParams):
 
 
 DatasetName = Annotated[
-    str, Field(min_length=1, max_length=200, pattern=r"^[A-Za-z0-9][A-Za-z0-9_.\- ]*$")
+    str,
+    StringConstraints(strip_whitespace=True),  # unique regardless of case (control/queue.py)
+    Field(min_length=1, max_length=200, pattern=r"^[A-Za-z0-9][A-Za-z0-9_.\- ]*$"),
 ]
 Seed = Annotated[int, Field(ge=0, le=2**31 - 1)]
 
@@ -122,7 +126,7 @@ class PerturbDatasetParams(JobParams):
     references: ClassVar[dict[str, str]] = {"source_dataset_id": "datasets"}
     creates_dataset: ClassVar[bool] = True
 
-    source_dataset_id: int = Field(ge=1, json_schema_extra=cli("--source"))
+    source_dataset_id: int = Field(ge=1, le=ROW_ID_MAX, json_schema_extra=cli("--source"))
     name: DatasetName
     eta: float = Field(ge=0.0, le=0.1, description="OU diffusion coefficient")
     alpha: float = Field(default=0.01, ge=0.0, le=10.0, description="OU mean reversion")
@@ -139,7 +143,7 @@ class TrainPolicyParams(JobParams):
     cli_verb: ClassVar[tuple[str, ...]] = ("train",)
     references: ClassVar[dict[str, str]] = {"dataset_id": "datasets"}
 
-    dataset_id: int = Field(ge=1, json_schema_extra=cli("--dataset"))
+    dataset_id: int = Field(ge=1, le=ROW_ID_MAX, json_schema_extra=cli("--dataset"))
     name: str = Field(default="", max_length=200)
     preset: PresetName = "smoke"
     overrides: dict[str, Any] = Field(
@@ -176,9 +180,10 @@ class TeleopReplayParams(JobParams):
     """Replay one stored episode or evaluation trial in a viser view (slider, play, speed)."""
 
     kind: ClassVar[str] = "teleop_replay"
+    references: ClassVar[dict[str, str]] = {"episode_id": "episodes", "trial_id": "eval_trials"}
 
-    episode_id: int | None = Field(default=None, ge=1)
-    trial_id: int | None = Field(default=None, ge=1)
+    episode_id: int | None = Field(default=None, ge=1, le=ROW_ID_MAX)
+    trial_id: int | None = Field(default=None, ge=1, le=ROW_ID_MAX)
     idle_timeout_s: float = Field(default=600.0, ge=2.0, le=86_400.0)
 
     @model_validator(mode="after")
@@ -196,7 +201,9 @@ class EvaluateParams(JobParams):
     cli_verb: ClassVar[tuple[str, ...]] = ("evaluate",)
     references: ClassVar[dict[str, str]] = {"policy_id": "policies"}
 
-    policy_id: int | None = Field(default=None, ge=1, json_schema_extra=cli("--policy"))
+    policy_id: int | None = Field(
+        default=None, ge=1, le=ROW_ID_MAX, json_schema_extra=cli("--policy")
+    )
     baseline: Literal["scripted"] | None = None
     n_trials: int = Field(default=20, ge=1, le=2000, json_schema_extra=cli("--trials"))
     seed: Seed = 0
@@ -246,11 +253,62 @@ class AnalyzeRunParams(JobParams):
     cli_verb: ClassVar[tuple[str, ...]] = ("analyze",)
     references: ClassVar[dict[str, str]] = {"run_id": "eval_runs"}
 
-    run_id: int = Field(ge=1, json_schema_extra=cli("--run"))
+    run_id: int = Field(ge=1, le=ROW_ID_MAX, json_schema_extra=cli("--run"))
     n_boot: int = Field(default=1000, ge=100, le=100_000)
     n_perm: int = Field(default=999, ge=99, le=100_000)
     seed: Seed = 0
     kde_scale: Literal["linear", "log"] = "linear"
+
+
+LcmSuffix = Annotated[str, Field(min_length=1, max_length=40, pattern=r"^[A-Za-z0-9_]+$")]
+
+
+class HardwareSessionParams(JobParams):
+    """A session with the cell over Drake's LCM drivers (docs/HARDWARE.md): connect, hold the
+    measured pose, report status live, log the bus; cancelling it is the dashboard's e-stop."""
+
+    kind: ClassVar[str] = "hardware_session"
+
+    lcm_url: str = Field(default="", max_length=300, description="the drivers' LCM URL")
+    suffix_left: LcmSuffix = "_LEFT"
+    suffix_right: LcmSuffix = "_RIGHT"
+    simulated: bool = Field(
+        default=False, description="simulated drivers inside the worker (memq://, no network)"
+    )
+    world: WorldName = Field(default=DEFAULT_WORLD, description="world of the simulated cell")
+    status_timeout_ms: float = Field(default=50.0, ge=10.0, le=100.0)
+    velocity_scale: float = Field(default=1.0, gt=0.0, le=1.0)
+    realtime_priority: int | None = Field(default=None, ge=1, le=99)
+    max_duration_s: float = Field(default=3600.0, ge=1.0, le=86_400.0)
+
+    @model_validator(mode="after")
+    def _consistent(self) -> HardwareSessionParams:
+        if self.suffix_left == self.suffix_right:
+            raise ValueError("suffix_right: the two arms need different channel suffixes")
+        if self.simulated and self.lcm_url:
+            raise ValueError("lcm_url: the simulated cell runs in-process (memq://); leave empty")
+        return self
+
+
+class StudySubsetsParams(JobParams):
+    """A study's nested subsets: from the source episodes that survived at every level, one
+    seeded permutation; each size takes its first `size` episodes at every level
+    (control/studies.py)."""
+
+    kind: ClassVar[str] = "study_subsets"
+    references: ClassVar[dict[str, str]] = {}
+
+    name: DatasetName  # the study's name: subsets are "<name>-<size>-<level>"
+    sizes: list[Annotated[int, Field(ge=1, le=10_000)]] = Field(min_length=1)
+    levels: list[str] = Field(min_length=1)
+    level_dataset_ids: list[Annotated[int, Field(ge=1, le=2**31 - 1)]] = Field(min_length=1)
+    seed: Seed = 0
+
+    @model_validator(mode="after")
+    def _one_dataset_per_level(self) -> StudySubsetsParams:
+        if len(self.levels) != len(self.level_dataset_ids):
+            raise ValueError("level_dataset_ids: one dataset per level")
+        return self
 
 
 JOB_KINDS: dict[str, type[JobParams]] = {
@@ -265,5 +323,7 @@ JOB_KINDS: dict[str, type[JobParams]] = {
         TeleopReplayParams,
         EvaluateParams,
         AnalyzeRunParams,
+        HardwareSessionParams,
+        StudySubsetsParams,
     )
 }

@@ -57,10 +57,11 @@ class JobState(enum.StrEnum):
     succeeded = "succeeded"
     failed = "failed"
     cancelled = "cancelled"
+    blocked = "blocked"  # a job it depends on failed or was cancelled: it will never run
 
     @property
     def finished(self) -> bool:
-        return self in (JobState.succeeded, JobState.failed, JobState.cancelled)
+        return self in (JobState.succeeded, JobState.failed, JobState.cancelled, JobState.blocked)
 
 
 class Job(Base):
@@ -78,6 +79,13 @@ class Job(Base):
     result: Mapped[dict[str, Any] | None] = mapped_column(nullable=True)
     # what a running job shows (e.g. a teleop session's viser URL and status line)
     live: Mapped[dict[str, Any] | None] = mapped_column(nullable=True)
+    # study jobs: the study, a content hash of the job's inputs (a resubmitted study reuses a
+    # succeeded job with the same key) and params filled from dependencies' results at claim
+    study_id: Mapped[int | None] = mapped_column(
+        ForeignKey("studies.id", ondelete="SET NULL"), nullable=True
+    )
+    key: Mapped[str | None] = mapped_column(String(64), nullable=True)
+    inputs: Mapped[dict[str, Any] | None] = mapped_column(nullable=True)
     error: Mapped[str | None] = mapped_column(Text, nullable=True)
     attempts: Mapped[int] = mapped_column(Integer, default=0)
     max_attempts: Mapped[int] = mapped_column(Integer, default=3)
@@ -90,7 +98,23 @@ class Job(Base):
     finished_at: Mapped[dt.datetime | None] = mapped_column(nullable=True)
     updated_at: Mapped[dt.datetime] = mapped_column(default=utcnow, onupdate=utcnow)
 
-    __table_args__ = (Index("ix_jobs_state_id", "state", "id"), Index("ix_jobs_kind", "kind"))
+    __table_args__ = (
+        Index("ix_jobs_state_id", "state", "id"),
+        Index("ix_jobs_kind", "kind"),
+        Index("ix_jobs_key", "key"),
+        Index("ix_jobs_study", "study_id"),
+    )
+
+
+class JobDependency(Base):
+    """`job_id` may run only when `depends_on_id` has succeeded."""
+
+    __tablename__ = "job_dependencies"
+
+    job_id: Mapped[int] = mapped_column(ForeignKey("jobs.id", ondelete="CASCADE"), primary_key=True)
+    depends_on_id: Mapped[int] = mapped_column(
+        ForeignKey("jobs.id", ondelete="CASCADE"), primary_key=True
+    )
 
 
 class Dataset(Base):
@@ -223,5 +247,6 @@ class Study(Base):
     id: Mapped[int] = mapped_column(primary_key=True)
     name: Mapped[str] = mapped_column(String(200), unique=True)
     description: Mapped[str] = mapped_column(Text, default="")
-    config: Mapped[dict[str, Any]] = mapped_column(default=dict)
+    config: Mapped[dict[str, Any]] = mapped_column(default=dict)  # the StudyDefinition
+    cancel_requested: Mapped[bool] = mapped_column(Boolean, default=False)
     created_at: Mapped[dt.datetime] = mapped_column(default=utcnow)

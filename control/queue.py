@@ -3,23 +3,44 @@
 Claiming is an optimistic conditional UPDATE (`... WHERE id = :id AND <still claimable>`): the
 database applies it atomically, so of two workers racing for a job exactly one sees rowcount 1.
 This works the same on SQLite and PostgreSQL without table locks.
+
+Every method is one short transaction, retried with backoff when the DB reports a transient
+lock (SQLite's busy timeout ran out under a burst of writers); a heartbeat that still cannot
+write gives up quietly (the next one extends the lease), so a lock never fails a job.
 """
 
 from __future__ import annotations
 
 import datetime as dt
+import logging
+import time
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, TypeVar
 
 from pydantic import ValidationError
 from sqlalchemy import and_, func, or_, select, update
+from sqlalchemy.exc import OperationalError
 from sqlalchemy.orm import Session, sessionmaker
 
+from control import dag
 from control.db import session_scope
 from control.job_kinds import JOB_KINDS
-from control.models import Dataset, EvalRun, Job, JobState, Policy, utcnow
+from control.models import Dataset, Episode, EvalRun, EvalTrial, Job, JobState, Policy, utcnow
 
-TABLES = {"datasets": Dataset, "policies": Policy, "eval_runs": EvalRun, "jobs": Job}
+TABLES = {
+    "datasets": Dataset,
+    "episodes": Episode,
+    "policies": Policy,
+    "eval_runs": EvalRun,
+    "eval_trials": EvalTrial,
+    "jobs": Job,
+}
+ACTIVE_STATES = (JobState.queued.value, JobState.running.value)
+FAILED_KEY = "failed_job"  # a dataset's params carry it once the job that made it failed for good
+RETRY_BUDGET_S = 120.0
+log = logging.getLogger("control.queue")
+T = TypeVar("T")
 
 
 class UnknownJobKind(ValueError):
@@ -32,6 +53,10 @@ class InvalidReference(ValueError):
     def __init__(self, field: str, message: str) -> None:
         super().__init__(message)
         self.field = field
+
+
+class NameTaken(InvalidReference):
+    """A dataset-creating job names a dataset that exists or that a pending job reserved."""
 
 
 class LeaseLost(RuntimeError):
@@ -50,8 +75,59 @@ def validate_params(kind: str, params: dict[str, Any]) -> dict[str, Any]:
     return schema.model_validate(params).model_dump(mode="json")
 
 
-def check_references(s: Session, kind: str, params: dict[str, Any]) -> None:
-    """Ids in params must exist; a dataset-creating job's name must be free."""
+def is_transient(err: OperationalError) -> bool:
+    """A lock or busy error: the same statement succeeds once the other writer is done."""
+    text = str(err.orig).lower()
+    return "locked" in text or "busy" in text
+
+
+def retrying(op: Callable[[], T], budget_s: float = RETRY_BUDGET_S) -> T:
+    """`op()`, again with exponential backoff (50 ms to 2 s) while the DB reports a transient
+    lock and `budget_s` has not run out; other errors and the last lock error propagate."""
+    deadline = time.monotonic() + budget_s
+    delay = 0.05
+    while True:
+        try:
+            return op()
+        except OperationalError as err:
+            if not is_transient(err) or time.monotonic() + delay > deadline:
+                raise
+            log.warning("transient DB lock (%s); retrying in %.2f s", err.orig, delay)
+            time.sleep(delay)
+            delay = min(delay * 2, 2.0)
+
+
+def name_key(name: str) -> str:
+    """Dataset names are unique regardless of case (surrounding spaces never reach here)."""
+    return name.strip().casefold()
+
+
+def dataset_name_taken(
+    s: Session, name: str, except_job: int | None = None, except_dataset: int | None = None
+) -> bool:
+    """A dataset has this name, or a queued/running job will create one with it (the job or
+    dataset being created is not counted against itself)."""
+    key = name_key(name)
+    rows = s.execute(
+        select(Dataset.id, Dataset.name).where(func.lower(Dataset.name) == name.lower())
+    )
+    if any(name_key(n) == key and i != except_dataset for i, n in rows):
+        return True
+    creating = [k for k, schema in JOB_KINDS.items() if schema.creates_dataset]
+    pending = s.execute(
+        select(Job.id, Job.params).where(Job.kind.in_(creating), Job.state.in_(ACTIVE_STATES))
+    )
+    return any(
+        jid != except_job and name_key(str((p or {}).get("name", ""))) == key for jid, p in pending
+    )
+
+
+def check_references(
+    s: Session, kind: str, params: dict[str, Any], job_id: int | None = None
+) -> None:
+    """Ids in params must exist; a dataset-creating job's name must be free (of datasets and
+    of the names pending jobs reserved). Run it after the job's INSERT: SQLite then holds the
+    write lock, so two racing submissions of one name cannot both pass."""
     schema = JOB_KINDS[kind]
     for field, table in schema.references.items():
         value = params.get(field)
@@ -60,15 +136,29 @@ def check_references(s: Session, kind: str, params: dict[str, Any]) -> None:
         model = TABLES[table]
         if s.get(model, value) is None:
             raise InvalidReference(field, f"{table} has no row with id {value}")
-    if schema.creates_dataset:
-        name = params["name"]
-        if s.scalar(select(Dataset.id).where(Dataset.name == name)) is not None:
-            raise InvalidReference("name", f"a dataset named {name!r} already exists")
+    if schema.creates_dataset and dataset_name_taken(s, params["name"], except_job=job_id):
+        raise NameTaken("name", f"a dataset named {params['name']!r} exists or is being made")
 
 
 @dataclass(frozen=True)
 class HeartbeatReply:
     cancel_requested: bool
+    written: bool = True  # False: the DB stayed locked; the lease was not extended this time
+
+
+def release_failed_datasets(s: Session, job_id: int) -> None:
+    """A dataset-creating job that failed for good leaves no half object: its partial dataset
+    is marked failed (deletable through the API) and renamed, so the name is free for a new
+    submission. Other kinds keep their datasets: a teleop session ends by being cancelled and
+    its recorded episodes are the point."""
+    job = s.get(Job, job_id)
+    if job is None or not getattr(JOB_KINDS.get(job.kind), "creates_dataset", False):
+        return
+    for ds in s.scalars(select(Dataset).where(Dataset.job_id == job_id)):
+        if FAILED_KEY in (ds.params or {}):
+            continue
+        ds.params = {**(ds.params or {}), FAILED_KEY: job_id, "requested_name": ds.name}
+        ds.name = f"{ds.name[:160]} (failed job {job_id})"
 
 
 class JobQueue:
@@ -87,13 +177,17 @@ class JobQueue:
     # -- producers ---------------------------------------------------------------------------
     def enqueue(self, kind: str, params: dict[str, Any] | None = None) -> Job:
         clean = validate_params(kind, params or {})
-        with session_scope(self.sessions) as s:
-            check_references(s, kind, clean)
-            job = Job(kind=kind, params=clean, max_attempts=self.max_attempts)
-            s.add(job)
-            s.flush()
-            s.refresh(job)
-            return job
+
+        def op() -> Job:
+            with session_scope(self.sessions) as s:
+                job = Job(kind=kind, params=clean, max_attempts=self.max_attempts)
+                s.add(job)
+                s.flush()  # the INSERT takes SQLite's write lock before the name check
+                check_references(s, kind, clean, job_id=job.id)
+                s.refresh(job)
+                return job
+
+        return retrying(op)
 
     def get(self, job_id: int) -> Job:
         with session_scope(self.sessions) as s:
@@ -113,30 +207,35 @@ class JobQueue:
                 stmt = stmt.where(Job.kind == kind)
             return list(s.scalars(stmt))
 
-    def count(self, state: str | None = None) -> int:
+    def count(self, state: str | None = None, kind: str | None = None) -> int:
         with session_scope(self.sessions) as s:
             stmt = select(func.count(Job.id))
             if state:
                 stmt = stmt.where(Job.state == state)
+            if kind:
+                stmt = stmt.where(Job.kind == kind)
             return int(s.scalar(stmt) or 0)
 
     def cancel(self, job_id: int) -> Job:
         """Queued jobs are cancelled at once; running ones are flagged and stop at their next
         heartbeat; finished jobs are left as they are."""
-        now = utcnow()
-        with session_scope(self.sessions) as s:
-            job = s.get(Job, job_id)
-            if job is None:
-                raise JobNotFound(f"job {job_id} not found")
-            if job.state == JobState.queued.value:
-                job.state = JobState.cancelled.value
-                job.finished_at = now
-                job.message = "cancelled before start"
-            elif job.state == JobState.running.value:
-                job.cancel_requested = True
-            s.flush()
-            s.refresh(job)
-            return job
+
+        def op() -> Job:
+            with session_scope(self.sessions) as s:
+                job = s.get(Job, job_id)
+                if job is None:
+                    raise JobNotFound(f"job {job_id} not found")
+                if job.state == JobState.queued.value:
+                    job.state = JobState.cancelled.value
+                    job.finished_at = utcnow()
+                    job.message = "cancelled before start"
+                elif job.state == JobState.running.value:
+                    job.cancel_requested = True
+                s.flush()
+                s.refresh(job)
+                return job
+
+        return retrying(op)
 
     # -- consumers (workers) -----------------------------------------------------------------
     def _claimable(self, now: dt.datetime):  # noqa: ANN202 - SQL expression
@@ -146,23 +245,33 @@ class JobQueue:
     def reap_expired(self) -> int:
         """Fail running jobs whose lease expired and that used all their attempts."""
         now = utcnow()
-        with session_scope(self.sessions) as s:
-            res = s.execute(
-                update(Job)
-                .where(
-                    Job.state == JobState.running.value,
-                    Job.lease_expires_at < now,
-                    Job.attempts >= Job.max_attempts,
-                )
-                .values(
-                    state=JobState.failed.value,
-                    error="lease expired: the worker died or hung; no attempts left",
-                    finished_at=now,
-                    lease_owner=None,
-                )
-                .execution_options(synchronize_session=False)
-            )
-            return res.rowcount or 0
+        dead = and_(
+            Job.state == JobState.running.value,
+            Job.lease_expires_at < now,
+            Job.attempts >= Job.max_attempts,
+        )
+
+        def op() -> int:
+            with session_scope(self.sessions) as s:
+                reaped = 0
+                for job_id in list(s.scalars(select(Job.id).where(dead))):
+                    res = s.execute(
+                        update(Job)
+                        .where(Job.id == job_id, dead)
+                        .values(
+                            state=JobState.failed.value,
+                            error="lease expired: the worker died or hung; no attempts left",
+                            finished_at=now,
+                            lease_owner=None,
+                        )
+                        .execution_options(synchronize_session=False)
+                    )
+                    if res.rowcount == 1:
+                        release_failed_datasets(s, job_id)
+                        reaped += 1
+                return reaped
+
+        return retrying(op)
 
     def claim(
         self, worker_id: str, kinds: list[str] | None = None, job_id: int | None = None
@@ -171,12 +280,22 @@ class JobQueue:
         left) and lease it to `worker_id`; `job_id` restricts the claim to that job (the CLI's
         --inline runs). Returns None when there is nothing to do."""
         self.reap_expired()
+        retrying(self._block_dependants)
+        return retrying(lambda: self._claim_once(worker_id, kinds, job_id))
+
+    def _block_dependants(self) -> int:
+        with session_scope(self.sessions) as s:
+            return dag.block_dependants(s)
+
+    def _claim_once(
+        self, worker_id: str, kinds: list[str] | None, job_id: int | None
+    ) -> Job | None:
         for _ in range(20):
             now = utcnow()
             with session_scope(self.sessions) as s:
                 stmt = (
                     select(Job.id)
-                    .where(self._claimable(now), Job.attempts < Job.max_attempts)
+                    .where(self._claimable(now), Job.attempts < Job.max_attempts, dag.ready())
                     .order_by(Job.id)
                     .limit(1)
                 )
@@ -206,7 +325,17 @@ class JobQueue:
                 )
                 if res.rowcount == 1:
                     s.flush()
-                    return s.get(Job, found)
+                    job = s.get(Job, found)
+                    if not job.inputs:
+                        return job
+                    params, why = dag.resolve_inputs(s, job)
+                    if why is None:
+                        job.params = params
+                        s.flush()
+                        return job
+                    job.state, job.message = JobState.blocked.value, f"blocked: {why}"
+                    job.finished_at, job.lease_owner, job.lease_expires_at = utcnow(), None, None
+                    continue
             # someone else won the race for that row: try the next one
         return None
 
@@ -227,7 +356,8 @@ class JobQueue:
         live: dict[str, Any] | None = None,
     ) -> HeartbeatReply:
         """Extend the lease and record progress (and the job's live state, e.g. a teleop
-        session's URL); tells the worker whether to stop."""
+        session's URL); tells the worker whether to stop. A DB that stays locked for a whole
+        lease is reported as `written=False`, never raised: the job goes on."""
         now = utcnow()
         values: dict[str, Any] = {
             "lease_expires_at": now + dt.timedelta(seconds=self.lease_seconds),
@@ -239,34 +369,49 @@ class JobQueue:
             values["message"] = message[:2000]
         if live is not None:
             values["live"] = live
-        with session_scope(self.sessions) as s:
-            res = s.execute(
-                update(Job)
-                .where(
-                    Job.id == job_id,
-                    Job.lease_owner == worker_id,
-                    Job.state == JobState.running.value,
+
+        def op() -> HeartbeatReply:
+            with session_scope(self.sessions) as s:
+                res = s.execute(
+                    update(Job)
+                    .where(
+                        Job.id == job_id,
+                        Job.lease_owner == worker_id,
+                        Job.state == JobState.running.value,
+                    )
+                    .values(**values)
+                    .execution_options(synchronize_session=False)
                 )
-                .values(**values)
-                .execution_options(synchronize_session=False)
-            )
-            if res.rowcount != 1:
-                raise LeaseLost(f"job {job_id} is no longer leased to {worker_id}")
-            cancel = s.scalar(select(Job.cancel_requested).where(Job.id == job_id))
-            return HeartbeatReply(cancel_requested=bool(cancel))
+                if res.rowcount != 1:
+                    raise LeaseLost(f"job {job_id} is no longer leased to {worker_id}")
+                cancel = s.scalar(select(Job.cancel_requested).where(Job.id == job_id))
+                return HeartbeatReply(cancel_requested=bool(cancel))
+
+        try:
+            return retrying(op, budget_s=self.lease_seconds)
+        except OperationalError as err:
+            if not is_transient(err):
+                raise
+            log.warning("heartbeat of job %s skipped: DB still locked (%s)", job_id, err.orig)
+            return HeartbeatReply(cancel_requested=False, written=False)
 
     def _finish(self, job_id: int, worker_id: str, **values: Any) -> Job:
-        with session_scope(self.sessions) as s:
-            job = self._owned(s, job_id, worker_id)
-            for key, value in values.items():
-                setattr(job, key, value)
-            job.finished_at = utcnow()
-            job.live = None  # nothing runs any more
-            job.lease_owner = None
-            job.lease_expires_at = None
-            s.flush()
-            s.refresh(job)
-            return job
+        def op() -> Job:
+            with session_scope(self.sessions) as s:
+                job = self._owned(s, job_id, worker_id)
+                for key, value in values.items():
+                    setattr(job, key, value)
+                job.finished_at = utcnow()
+                job.live = None  # nothing runs any more
+                job.lease_owner = None
+                job.lease_expires_at = None
+                if job.state in (JobState.failed.value, JobState.cancelled.value):
+                    release_failed_datasets(s, job_id)
+                s.flush()
+                s.refresh(job)
+                return job
+
+        return retrying(op)
 
     def succeed(self, job_id: int, worker_id: str, result: dict[str, Any] | None = None) -> Job:
         return self._finish(
@@ -288,16 +433,20 @@ class JobQueue:
 
     def release(self, job_id: int, worker_id: str, reason: str = "worker shut down") -> Job:
         """Give a job back (graceful shutdown): queued again, and the attempt is not counted."""
-        with session_scope(self.sessions) as s:
-            job = self._owned(s, job_id, worker_id)
-            job.state = JobState.queued.value
-            job.lease_owner = None
-            job.lease_expires_at = None
-            job.attempts = max(job.attempts - 1, 0)
-            job.message = f"released: {reason}"
-            s.flush()
-            s.refresh(job)
-            return job
+
+        def op() -> Job:
+            with session_scope(self.sessions) as s:
+                job = self._owned(s, job_id, worker_id)
+                job.state = JobState.queued.value
+                job.lease_owner = None
+                job.lease_expires_at = None
+                job.attempts = max(job.attempts - 1, 0)
+                job.message = f"released: {reason}"
+                s.flush()
+                s.refresh(job)
+                return job
+
+        return retrying(op)
 
 
 def format_validation_error(err: ValidationError) -> list[dict[str, Any]]:

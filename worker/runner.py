@@ -21,8 +21,10 @@ HANDLERS: dict[str, str] = {
     "perturb_dataset": "worker.jobs.datasets:run_perturb_dataset",
     "evaluate": "worker.jobs.evaluation:run_evaluate",
     "analyze_run": "worker.jobs.analysis:run_analyze_run",
+    "study_subsets": "worker.jobs.studies:run_study_subsets",
     "teleop_session": "worker.jobs.teleop:run_teleop_session",
     "teleop_replay": "worker.jobs.teleop:run_teleop_replay",
+    "hardware_session": "worker.jobs.hardware:run_hardware_session",
 }
 
 

@@ -4,21 +4,27 @@ numbers the pages show are computed here or in control, never in the browser."""
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import Annotated, Any
 
-from fastapi import APIRouter, Form, HTTPException, Request
+from fastapi import APIRouter, Form, HTTPException, Path, Request
 from fastapi.responses import HTMLResponse, RedirectResponse, Response
 from sqlalchemy import func, select
 
 from app.deps import SessionDep, SettingsDep
+from app.errors import problem
 from app.routes.evals import parse_ids
-from app.security import TOKEN_COOKIE, token_ok
+from app.security import TOKEN_COOKIE, session_cookie, token_ok
 from control.comparison import summarize_across_policies
+from control.db import ROW_ID_MAX
 from control.job_kinds import JOB_KINDS
 from control.models import Dataset, Episode, EvalRun, Job, Policy, Study
+from control.policy_config import PRESETS
+from control.studies import StudyDefinition
+from control.study_report import study_status
 from control.world import WORLDS, WorldConfig
 
 router = APIRouter(include_in_schema=False)
+PageId = Annotated[int, Path(ge=1, le=ROW_ID_MAX)]
 
 
 @dataclass(frozen=True)
@@ -37,10 +43,12 @@ def world_view(stored: dict[str, Any] | None) -> WorldView:
     return WorldView(world.label(), world.model_dump_json(indent=2))
 
 
-def render(request: Request, template: str, **context: object) -> HTMLResponse:
+def render(request: Request, template: str, status: int = 200, **context: object) -> HTMLResponse:
     """`template` with `context`; every page may offer the named worlds in its forms."""
     templates = request.app.state.templates
-    return templates.TemplateResponse(request, template, {"named_worlds": WORLDS, **context})
+    return templates.TemplateResponse(
+        request, template, {"named_worlds": WORLDS, **context}, status_code=status
+    )
 
 
 @router.get("/", response_class=HTMLResponse)
@@ -76,10 +84,10 @@ def datasets_page(request: Request, session: SessionDep) -> HTMLResponse:
 
 
 @router.get("/datasets/{dataset_id}", response_class=HTMLResponse)
-def dataset_page(request: Request, dataset_id: int, session: SessionDep) -> HTMLResponse:
+def dataset_page(request: Request, dataset_id: PageId, session: SessionDep) -> HTMLResponse:
     ds = session.get(Dataset, dataset_id)
     if ds is None:
-        raise HTTPException(404, f"dataset {dataset_id} not found")
+        raise problem(404, f"dataset {dataset_id} not found", ["path", "dataset_id"])
     return render(
         request,
         "dataset_detail.html",
@@ -101,10 +109,10 @@ def training_page(request: Request, session: SessionDep) -> HTMLResponse:
 
 
 @router.get("/training/{policy_id}", response_class=HTMLResponse)
-def training_run_page(request: Request, policy_id: int, session: SessionDep) -> HTMLResponse:
+def training_run_page(request: Request, policy_id: PageId, session: SessionDep) -> HTMLResponse:
     policy = session.get(Policy, policy_id)
     if policy is None:
-        raise HTTPException(404, f"policy {policy_id} not found")
+        raise problem(404, f"policy {policy_id} not found", ["path", "policy_id"])
     return render(
         request, "training_run.html", policy=policy, world=world_view(policy.world), page="training"
     )
@@ -146,10 +154,10 @@ def evaluation_compare_page(request: Request, session: SessionDep, runs: str = "
 
 
 @router.get("/evaluation/{run_id}", response_class=HTMLResponse)
-def evaluation_run_page(request: Request, run_id: int, session: SessionDep) -> HTMLResponse:
+def evaluation_run_page(request: Request, run_id: PageId, session: SessionDep) -> HTMLResponse:
     run = session.get(EvalRun, run_id)
     if run is None:
-        raise HTTPException(404, f"evaluation run {run_id} not found")
+        raise problem(404, f"evaluation run {run_id} not found", ["path", "run_id"])
     policy = session.get(Policy, run.policy_id) if run.policy_id else None
     return render(
         request,
@@ -163,8 +171,32 @@ def evaluation_run_page(request: Request, run_id: int, session: SessionDep) -> H
 
 @router.get("/studies", response_class=HTMLResponse)
 def studies_page(request: Request, session: SessionDep) -> HTMLResponse:
+    """The submission form (its defaults are the definition's) and every study with its state."""
     rows = list(session.scalars(select(Study).order_by(Study.id.desc())))
-    return render(request, "studies.html", studies=rows, page="studies")
+    states = {st.id: study_status(session, st).state for st in rows}
+    datasets = list(session.scalars(select(Dataset).order_by(Dataset.id.desc())))
+    return render(
+        request,
+        "studies.html",
+        studies=rows,
+        states=states,
+        datasets=datasets,
+        defaults=StudyDefinition(name=f"study-{len(rows) + 1}"),
+        presets=PRESETS,
+        page="studies",
+    )
+
+
+@router.get("/studies/{study_id}", response_class=HTMLResponse)
+def study_page(request: Request, study_id: PageId, session: SessionDep) -> HTMLResponse:
+    """The grid at first paint; the page's script keeps it live and draws the report."""
+    study = session.get(Study, study_id)
+    if study is None:
+        raise problem(404, f"study {study_id} not found", ["path", "study_id"])
+    return render(
+        request, "study_detail.html", study=study, grid=study_status(session, study),
+        page="studies",
+    )  # fmt: skip
 
 
 @router.get("/teleop", response_class=HTMLResponse)
@@ -178,9 +210,31 @@ def login_page(request: Request) -> HTMLResponse:
 
 
 @router.post("/login", response_model=None)
-def login(request: Request, settings: SettingsDep, token: str = Form(...)) -> Response:
+def login(
+    request: Request, settings: SettingsDep, token: Annotated[str, Form(max_length=1000)]
+) -> Response:
+    """A right token sets a session cookie (an expiry signed with the token; Secure over
+    HTTPS); a wrong one is a 401, and more than CLAB_LOGIN_ATTEMPTS_PER_MINUTE tries from one
+    address a 429."""
+    client = request.client.host if request.client else "?"
+    if not request.app.state.login_limiter.allow(client):
+        return render(request, "login.html", 429, page="login", error="too many attempts")
     if not token_ok(settings, token):
-        return render(request, "login.html", page="login", error="invalid token")
+        return render(request, "login.html", 401, page="login", error="invalid token")
     response = RedirectResponse("/", status_code=303)
-    response.set_cookie(TOKEN_COOKIE, token, httponly=True, samesite="strict")
+    response.set_cookie(
+        TOKEN_COOKIE,
+        session_cookie(settings),
+        max_age=int(settings.session_hours * 3600),
+        httponly=True,
+        samesite="strict",
+        secure=request.url.scheme == "https",
+    )
+    return response
+
+
+@router.post("/logout", response_model=None)
+def logout() -> Response:
+    response = RedirectResponse("/login", status_code=303)
+    response.delete_cookie(TOKEN_COOKIE, httponly=True, samesite="strict")
     return response

@@ -83,6 +83,10 @@ def test_compare_page_renders_the_summary_across_policies(live_app, settings):
     )
     page = httpx.get(f"{live_app.url}/evaluation/compare?runs={','.join(map(str, ids))}").text
     assert page.count('<tr data-run-id="') == 2
+    for run_id, (r, js) in zip(ids, ((-0.1, 0.02), (-0.3, 0.04)), strict=False):
+        row = page.split(f'<tr data-run-id="{run_id}">')[1].split("</tr>")[0]
+        cells = [c.split("</td>")[0] for c in row.split("<td>")[2:]]
+        assert cells == [f"{r:.3f}"] * 4 + [f"{js:.4f}", "—"], (run_id, cells)
     across = summarize_across_policies(analyses)
     s = across["pos_err.pearson"]
     assert f"{s['mean']:.3f} ± {s['std']:.3f} ({s['min']:.3f} to {s['max']:.3f})" in page

@@ -12,6 +12,7 @@ from pathlib import Path
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
+from control.datasets import store_index
 from control.models import Dataset, Episode
 from worker.data.store import EpisodeStore
 from worker.data.views import EpisodeView
@@ -19,10 +20,6 @@ from worker.data.views import EpisodeView
 
 class DatasetUnavailable(LookupError):
     pass
-
-
-def store_index(ep: Episode) -> int:
-    return int(ep.attrs.get("store_index", ep.index))
 
 
 def store_path(data_dir: Path, ds: Dataset) -> Path:

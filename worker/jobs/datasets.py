@@ -225,7 +225,8 @@ def run_generate_demos(ctx: JobContext, params: GenerateDemosParams) -> dict[str
 
 
 def run_perturb_dataset(ctx: JobContext, params: PerturbDatasetParams) -> dict[str, Any]:
-    from worker.data.catalog import open_dataset, store_index
+    from control.datasets import store_index
+    from worker.data.catalog import open_dataset
     from worker.demos.perturb import regenerate
     from worker.sim.world import make_env
 

@@ -70,7 +70,9 @@ def _policy_factory(ctx: JobContext, params: EvaluateParams):  # noqa: ANN202
         policy = s.get(Policy, params.policy_id)
         if policy is None or not policy.checkpoint_path:
             raise ValueError(f"policy {params.policy_id} has no checkpoint yet")
-        path = ctx.data_dir / policy.checkpoint_path
+        path = (ctx.data_dir / policy.checkpoint_path).resolve()
+        if ctx.data_dir.resolve() not in path.parents:  # a row must not open files elsewhere
+            raise ValueError(f"policy {policy.id}: checkpoint path is outside the data dir")
         label = f"policy {policy.id} ({policy.name})"
     kwargs: dict[str, Any] = {"path": str(path)}
     if params.num_inference_steps:

@@ -199,7 +199,8 @@ def run_teleop_session(ctx: JobContext, params: TeleopSessionParams) -> dict[str
 
 def load_episode(ctx: JobContext, episode_id: int) -> tuple[dict, dict, str]:
     """(data, attrs, title) of one stored episode, from its dataset's store."""
-    from worker.data.catalog import store_index, store_path
+    from control.datasets import store_index
+    from worker.data.catalog import store_path
     from worker.data.store import EpisodeStore
 
     with session_scope(ctx.sessions) as s:

@@ -18,16 +18,23 @@ function describeError(body, status) {
   return `HTTP ${status}`;
 }
 
-async function api(method, url, payload) {
+// A JSON request; `contentType` other than JSON sends `payload` as it is (a YAML file). A
+// refusal throws an Error whose `status` and `detail` (the error items) a form can point at.
+async function api(method, url, payload, contentType = "application/json") {
   const opts = { method, headers: { Accept: "application/json" }, credentials: "same-origin" };
   if (payload !== undefined) {
-    opts.headers["Content-Type"] = "application/json";
-    opts.body = JSON.stringify(payload);
+    opts.headers["Content-Type"] = contentType;
+    opts.body = contentType === "application/json" ? JSON.stringify(payload) : payload;
   }
   const resp = await fetch(url, opts);
   let body = null;
   try { body = await resp.json(); } catch (e) { body = null; }
-  if (!resp.ok) throw new Error(describeError(body, resp.status));
+  if (!resp.ok) {
+    const err = new Error(describeError(body, resp.status));
+    err.status = resp.status;
+    err.detail = body && Array.isArray(body.detail) ? body.detail : [];
+    throw err;
+  }
   return body;
 }
 
