@@ -7,7 +7,7 @@ import datetime as dt
 from typing import Annotated, Any
 
 from fastapi import APIRouter, Path, Request
-from fastapi.responses import HTMLResponse, PlainTextResponse, Response
+from fastapi.responses import HTMLResponse, Response
 from pydantic import BaseModel, ConfigDict, ValidationError
 from sqlalchemy import select
 
@@ -126,12 +126,23 @@ def get_study(study_id: StudyId, session: SessionDep) -> StudyStatus:
     return study_status(session, _study_or_404(session, study_id))
 
 
-@router.get("/{study_id}/study.yaml", response_class=PlainTextResponse, responses=responses(404))
-def study_yaml(study_id: StudyId, session: SessionDep) -> PlainTextResponse:
+def _media(media_type: str, schema: dict[str, Any] | None = None) -> dict[int | str, Any]:
+    """A 200 documented as `media_type` (text unless a schema says what it parses to), plus
+    the 404."""
+    body = schema or {"type": "string"}
+    return {200: {"content": {media_type: {"schema": body}}}, **responses(404)}
+
+
+@router.get(
+    "/{study_id}/study.yaml",
+    response_class=Response,
+    responses=_media("application/yaml", inline_schema(StudyDefinition)),
+)
+def study_yaml(study_id: StudyId, session: SessionDep) -> Response:
     study = _study_or_404(session, study_id)
     text = StudyDefinition.model_validate(study.config).to_yaml()
     headers = {"content-disposition": f'attachment; filename="study-{study.id}.yaml"'}
-    return PlainTextResponse(text, media_type="application/yaml", headers=headers)
+    return Response(text, media_type="application/yaml", headers=headers)
 
 
 @router.post("/{study_id}/cancel", response_model=StudyStatus, responses=responses(404))
@@ -153,7 +164,7 @@ def report_json(study_id: StudyId, session: SessionDep) -> dict[str, Any]:
     return study_report(session, _study_or_404(session, study_id))
 
 
-@router.get("/{study_id}/report.csv", response_class=Response, responses=responses(404))
+@router.get("/{study_id}/report.csv", response_class=Response, responses=_media("text/csv"))
 def report_as_csv(study_id: StudyId, session: SessionDep) -> Response:
     report = study_report(session, _study_or_404(session, study_id))
     return Response(report_csv(report), media_type="text/csv")
