@@ -222,11 +222,35 @@ class EvaluateParams(JobParams):
         json_schema_extra=cli("--grip-force"),
     )  # fmt: skip
     world_set: dict[str, Any] = Field(default_factory=dict, description=WORLD_SET_DOC)
+    execution: Literal["plain", "project", "guide"] = Field(
+        default="plain",
+        description="how predicted chunks become commands while both grippers hold the box: "
+        "as predicted, projected onto the grasp constraint (analytic IK), or sampled with "
+        "constraint guidance",
+    )
+    leader: Literal["left", "right", "symmetric"] = Field(
+        default="left",
+        description="project: the arm that keeps its prediction (symmetric: both move half-way)",
+    )
+    project_interpolation: bool = Field(
+        default=False,
+        description="project: also project the physics-rate first-order-hold commands "
+        "between knots",
+    )
+    guidance_scale: float = Field(
+        default=0.01, ge=0.0, le=10.0,
+        description="guide: gradient step on the normalized predicted clean actions",
+    )  # fmt: skip
+    guidance_schedule: Literal["all", "late", "last"] = Field(
+        default="all", description="guide: denoising steps guided (late: the second half)"
+    )
 
     @model_validator(mode="after")
     def _one_policy(self) -> EvaluateParams:
         if (self.policy_id is None) == (self.baseline is None):
             raise ValueError("policy_id: give exactly one of policy_id or baseline")
+        if self.execution == "guide" and self.baseline is not None:
+            raise ValueError("execution: guidance needs a trained policy (policy_id)")
         resolve_world(self.world or DEFAULT_WORLD, self.world_set)
         return self
 

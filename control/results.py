@@ -148,4 +148,8 @@ class RunSummary(_Result):
     artifacts: dict[str, Any] = Field(default_factory=dict)
     restarts: int = 0
     resumed: bool = False
+    execution: dict[str, Any] = Field(default_factory=lambda: {"mode": "plain"})
+    command_errors: dict[str, Any] = Field(default_factory=dict)  # executed commands, held
+    projection: dict[str, Any] = Field(default_factory=dict)  # projected / fallback counts
+    force: dict[str, Any] = Field(default_factory=dict)  # internal force (internal_force.md)
     analysis: AnalysisReport | None = None

@@ -80,3 +80,31 @@ def test_smoke_policy_end_to_end(smoke_checkpoint, tmp_path):
         a, b = load_trial(tmp_path / "p1", i), load_trial(tmp_path / "p2", i)
         for key in ("chunks", "joints", "command"):
             np.testing.assert_array_equal(a.arrays[key], b.arrays[key], err_msg=key)
+
+
+def test_guided_checkpoint_guides_held_predictions_only(smoke_checkpoint):
+    """`guidance` acts on predictions from a held observation (OBS_HELD), with the reference
+    X_LR of that observation's joints; others are sampled exactly as without it."""
+    from worker.evaluation.constraint import knot_errors
+    from worker.evaluation.execution import OBS_HELD
+    from worker.evaluation.policies import CheckpointPolicy
+
+    env = BimanualBoxEnv(EnvConfig(cameras=None))
+    try:
+        obs = env.reset(seed=3, distribution="eval")
+    finally:
+        env.close()
+    obs["t"] = np.float64(0.0)
+    plain = CheckpointPolicy(smoke_checkpoint)
+    guided = CheckpointPolicy(smoke_checkpoint, guidance={"scale": 0.01, "min_grip": -1.0})
+
+    def chunk(policy, held):  # noqa: ANN001, ANN202
+        policy.reset(11)
+        return policy.predict([{**obs, OBS_HELD: np.bool_(held)}] * 2).actions
+
+    np.testing.assert_array_equal(chunk(guided, False), chunk(plain, False))
+    assert guided.n_guided == 0
+    a_plain, a_guided = chunk(plain, True), chunk(guided, True)
+    assert guided.n_guided == 1 and guided.trial_info["guidance"]["scale"] == 0.01
+    q_ref = obs["joints"]
+    assert knot_errors(q_ref, a_guided)[0].mean() < knot_errors(q_ref, a_plain)[0].mean()

@@ -30,6 +30,7 @@ from control.world import DEFAULT_WORLD, WORLDS, WorldConfig
 from worker.data.artifacts import write_atomic
 from worker.evaluation.constraint import error_stats, error_summary
 from worker.evaluation.interface import Policy
+from worker.evaluation.internal_force import run_force
 from worker.evaluation.outcomes import outcome_stats
 from worker.evaluation.parallel import TrialResult, run_trials
 from worker.evaluation.record import load_meta, load_trial
@@ -55,6 +56,10 @@ class RunSummary:
     restarts: int = 0
     resumed: int = 0
     config: dict = field(default_factory=dict)
+    execution: dict = field(default_factory=dict)
+    command_errors: dict = field(default_factory=dict)
+    projection: dict = field(default_factory=dict)
+    force: dict = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
         return _jsonable(dataclasses.asdict(self))
@@ -93,6 +98,10 @@ def trial_row(meta: dict) -> dict:
         "n_held_chunks": meta["n_held_chunks"],
         "position_cm": {k: e["position_cm"][k] for k in pick},
         "orientation_deg": {k: e["orientation_deg"][k] for k in pick},
+        "command_position_cm": {k: meta["command_errors"]["position_cm"][k] for k in pick},
+        "command_orientation_deg": {k: meta["command_errors"]["orientation_deg"][k] for k in pick},
+        "force": meta["force"],
+        "projection": meta["projection"],
         "artifact": meta.get("artifact"),
         "bytes": meta.get("bytes"),
         "wall_s": meta["timing"]["wall_s"],
@@ -133,6 +142,8 @@ def summarize(
         k: {"mean": errors[k]["mean"], "std": errors[k]["std"], "n_knots": errors[k]["n"]}
         for k in ("position_cm", "orientation_deg")
     }
+    cmd_pos = np.concatenate([r.cmd_pos_cm for r in results]) if results else np.zeros(0)
+    cmd_rot = np.concatenate([r.cmd_rot_deg for r in results]) if results else np.zeros(0)
     infer = float(sum(m["timing"]["infer_s"] for m in metas))
     trial_wall = float(sum(m["timing"]["wall_s"] for m in metas))
     n_chunks = int(sum(m["n_chunks"] for m in metas))
@@ -165,7 +176,31 @@ def summarize(
         restarts=restarts,
         resumed=resumed,
         config=config or {},
+        execution=metas[0]["execution"] if metas else {},
+        command_errors={
+            "position_cm": error_stats(cmd_pos),
+            "orientation_deg": error_stats(cmd_rot),
+            "n_segments": int(cmd_pos.size),
+        },  # fmt: skip
+        projection=_projection_totals(metas),
+        force=run_force([m["force"] for m in metas]),
     )
+
+
+def _projection_totals(metas: list[dict]) -> dict:
+    """Projected and fallen-back commands of all trials (knots and interpolated)."""
+    out: dict = {}
+    for w in ("knot", "interpolated"):
+        reasons: dict[str, int] = {}
+        for m in metas:
+            for k, v in m["projection"][w]["reasons"].items():
+                reasons[k] = reasons.get(k, 0) + v
+        out[w] = {
+            "projected": int(sum(m["projection"][w]["projected"] for m in metas)),
+            "fallback": int(sum(reasons.values())),
+            "reasons": reasons,
+        }
+    return out
 
 
 def _progress_message(results: list[TrialResult], total: int) -> str:

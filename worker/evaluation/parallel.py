@@ -30,18 +30,23 @@ from worker.evaluation.rollout import RolloutConfig, TrialCancelled, policy_env,
 
 @dataclass
 class TrialResult:
-    """The saved meta (with `artifact`, `bytes`) and the trial's held-knot errors, flat."""
+    """The saved meta (with `artifact`, `bytes`), the trial's held-knot prediction errors and
+    its executed-command errors (held segments), flat."""
 
     meta: dict
     pos_cm: np.ndarray
     rot_deg: np.ndarray
+    cmd_pos_cm: np.ndarray
+    cmd_rot_deg: np.ndarray
 
     @classmethod
     def from_arrays(cls, meta: dict, arrays: dict[str, np.ndarray]) -> TrialResult:
         held = np.asarray(arrays["chunk_held"], dtype=bool)
         pos = np.asarray(arrays["chunk_pos_cm"], dtype=np.float64)[held].ravel()
         rot = np.asarray(arrays["chunk_rot_deg"], dtype=np.float64)[held].ravel()
-        return cls(meta, pos, rot)
+        cmd = [np.asarray(arrays[k], dtype=np.float64) for k in ("cmd_pos_cm", "cmd_rot_deg")]
+        ok = np.isfinite(cmd[0])
+        return cls(meta, pos, rot, cmd[0][ok], cmd[1][ok])
 
 
 class TrialWorker:

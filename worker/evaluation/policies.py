@@ -6,6 +6,7 @@ spawn-context pool can construct them; `reset(seed)` makes every trial a functio
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -14,7 +15,9 @@ import numpy as np
 
 from control.vocab import OBS_BOX_POSE, OBS_JOINTS, OBS_PREV_GRIP
 from worker.evaluation import baselines
+from worker.evaluation.execution import OBS_HELD
 from worker.evaluation.interface import Chunk, Obs, Policy
+from worker.robot.kinematics import X_LR
 
 STATE_KEYS = {OBS_JOINTS: 14, OBS_PREV_GRIP: 2, OBS_BOX_POSE: 7}  # the env's state widths
 
@@ -25,6 +28,9 @@ class CheckpointPolicy:
     torch runs with `torch_threads` threads (1 by default: the process also runs physics, and
     two busy threads on a shared core collapse, docs/pitfalls.md). The sampler's generator is
     re-seeded from the trial seed at `reset`, so a trial re-runs identically.
+
+    `guidance` (GuidanceConfig fields): predictions made from a held observation (`OBS_HELD`)
+    are sampled toward X_LR_ref = X_LR of that observation's joints (worker/policy/guidance.py).
     """
 
     def __init__(
@@ -33,9 +39,11 @@ class CheckpointPolicy:
         device: str = "cpu",
         num_inference_steps: int | None = None,
         torch_threads: int = 1,
+        guidance: dict | None = None,
     ) -> None:
         import torch
 
+        from worker.policy.guidance import GuidanceConfig
         from worker.policy.infer import PolicyRunner
 
         if torch_threads > 0:
@@ -57,14 +65,30 @@ class CheckpointPolicy:
         self.horizon = cfg.horizon
         self.cameras = tuple((k, tuple(hw)) for k, hw in spec.cameras)
         self._keys = [k for k, _ in spec.lowdim] + [k for k, _ in spec.cameras]
+        self.guidance = GuidanceConfig(**guidance) if guidance else None
+        self.n_guided = 0
+
+    @property
+    def trial_info(self) -> dict:
+        if self.guidance is None:
+            return {}
+        return {"guidance": dataclasses.asdict(self.guidance), "n_guided": self.n_guided}
 
     def reset(self, seed: int) -> None:
         self.runner.generator.manual_seed(int(seed))
+        self.n_guided = 0
 
     def predict(self, obs_history: Sequence[Obs]) -> Chunk:
+        from worker.policy.guidance import ConstraintGuidance
+
         obs = {k: np.stack([o[k] for o in obs_history]) for k in self._keys}
-        chunk = self.runner.predict(obs)
-        return Chunk(np.asarray(chunk), float(obs_history[-1]["t"]))
+        last = obs_history[-1]
+        guide = None
+        if self.guidance is not None and self.guidance.scale > 0 and bool(last.get(OBS_HELD)):
+            guide = ConstraintGuidance(self.guidance, X_LR(last[OBS_JOINTS]))
+            self.n_guided += 1
+        chunk = self.runner.predict(obs, guide)
+        return Chunk(np.asarray(chunk), float(last["t"]))
 
 
 def policy_factory(kind: str, **kwargs) -> Callable[[], Policy]:

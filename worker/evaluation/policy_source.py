@@ -22,6 +22,7 @@ import numpy as np
 
 from worker.episode.intent import JointIntent
 from worker.episode.sources import IntentSource, TickContext
+from worker.evaluation.execution import Execution
 from worker.evaluation.interface import Obs, Policy
 
 ChunkHook = Callable[[Obs, np.ndarray, float], None]  # (latest obs, actions (H, 16), infer s)
@@ -37,11 +38,15 @@ class PolicySource(IntentSource):
         policy: Policy,
         on_chunk: ChunkHook | None = None,
         before_predict: Callable[[], None] | None = None,
+        execution: Execution | None = None,
     ) -> None:
         """on_chunk: called with every chunk (float64, shape checked) and the observation it was
         predicted from, before any row of it runs;
-        before_predict: called before every prediction (a cancellation check may raise)."""
+        before_predict: called before every prediction (a cancellation check may raise);
+        execution: turns the chunk's window into the commands (projection) and is told which
+        row runs (default: the window's rows as predicted)."""
         self.policy = policy
+        self.execution = execution
         To, Ta = policy.n_obs_steps, policy.n_action_steps
         self.window = slice(To - 1, To - 1 + Ta)
         self.history: deque[Obs] = deque(maxlen=To)
@@ -68,6 +73,8 @@ class PolicySource(IntentSource):
         if self._j >= len(self._rows):
             self._predict()
         a = self._rows[self._j]
+        if self.execution is not None:
+            self.execution.select(self._j)
         self._j += 1
         return JointIntent(a[:14], a[14:], phase="policy")
 
@@ -90,4 +97,8 @@ class PolicySource(IntentSource):
             self.on_chunk(last, a, dt)
         if not np.all(np.isfinite(a)):
             raise NonFiniteChunk(f"{p.name}: non-finite action at t={t_last}")
-        self._rows, self._j = a[self.window], 0
+        if self.execution is not None:
+            self._rows, _ = self.execution.chunk(last, a, self.window)
+        else:
+            self._rows = a[self.window]
+        self._j = 0

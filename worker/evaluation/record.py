@@ -17,6 +17,17 @@ Arrays (N policy steps, C chunks, H horizon; times in s of simulated time):
   chunk_held (C,) bool     prediction made while both grippers held the box (HoldRule)
   chunk_pos_cm, chunk_rot_deg (C, H) f4   knot constraint errors (NaN when not held)
   chunk_infer_s (C,) f4    wall time of each prediction
+  knot_held (N+1,) bool    both grippers hold the box at t_k (HoldRule; the OBS_HELD mark)
+  cmd_pos_cm, cmd_rot_deg (N+1,) f4   executed-command constraint error: the largest over the
+                           physics-rate commands of the segment ending at t_k, against the
+                           X_LR_ref of the chunk that commanded it (NaN outside held knots)
+  internal_force (N+1, 6) f4   internal force of that segment's physics steps
+                           (internal_force.COLUMNS: mean/max |f_int|, max tension, max
+                           squeeze, mean/max |tau_int|; N, N m; NaN where the grippers did not
+                           carry the box alone)
+  grip_wrench (N+1, 2, 6) f4   each arm's contact wrench on the box after t_k's last step
+                           ([f, tau] in W, torque about the box centre)
+  pad_normal (N+1, 2, 2) f4    each finger's normal force on the box then (N)
 """
 
 from __future__ import annotations
@@ -30,7 +41,10 @@ import numpy as np
 from worker.data.artifacts import write_atomic
 from worker.evaluation.rollout import TrialRecord
 
-STORED_DTYPES = {"chunk_pos_cm": np.float32, "chunk_rot_deg": np.float32}
+STORED_DTYPES = {
+    "chunk_pos_cm": np.float32, "chunk_rot_deg": np.float32,
+    "cmd_pos_cm": np.float32, "cmd_rot_deg": np.float32,
+}  # fmt: skip
 
 
 def trial_stem(index: int) -> str:

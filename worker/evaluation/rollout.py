@@ -15,6 +15,12 @@ re-seeds the policy (`policy.reset(seed_i)`), so trial i re-runs exactly, in any
 The trial runs in a `WorldConfig` (`policy_env`: the world, rendering exactly the cameras the
 policy consumes). It stops early once the outcome is decided (`worker.sim.outcome.EarlyStop`,
 checked at every knot); the outcome itself is always `env.verdict()` over the whole episode.
+
+How chunks become commands is the `execution` option (execution.py: plain, projected onto the
+constraint, or guided sampling); every trial also records the executed commands' constraint
+error and the internal force on the box at physics rate (internal_force.py). The harness
+decides once per knot whether both grippers hold the box and marks the observation
+(`OBS_HELD`), so the chunk log, the projection and the guidance agree on it.
 """
 
 from __future__ import annotations
@@ -31,13 +37,15 @@ from worker.episode.commander import Commander
 from worker.episode.loop import EpisodeLoop
 from worker.episode.robot import SimRobot
 from worker.evaluation.constraint import HoldRule, chunk_errors_cm_deg, error_stats
+from worker.evaluation.execution import OBS_HELD, Execution, ExecutionConfig
 from worker.evaluation.interface import Policy
+from worker.evaluation.internal_force import force_summary
 from worker.evaluation.policy_source import NonFiniteChunk, PolicySource
 from worker.sim.env import BimanualBoxEnv
 from worker.sim.outcome import EarlyStop
 from worker.sim.world import make_env
 
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2  # 2: executed-command errors, internal force, execution options
 
 
 class TrialCancelled(RuntimeError):
@@ -57,6 +65,7 @@ class RolloutConfig:
     time_limit: float = 30.0  # s of simulated time (demos take 12-14 s on the eval range)
     settle_s: float = 1.0  # the early stop's quiet time
     hold_rule: HoldRule = field(default_factory=HoldRule)
+    execution: ExecutionConfig = field(default_factory=ExecutionConfig)
 
 
 @dataclass
@@ -89,32 +98,39 @@ def policy_env(policy: Policy, world: WorldConfig) -> BimanualBoxEnv:
 
 
 class _TrialLog:
-    """The trial's rows: one per knot (what the robot did) and one per chunk (what the policy
-    predicted, and its constraint errors when both grippers held the box)."""
+    """The trial's rows: one per knot (what the robot did, the executed commands' error and
+    the forces on the box) and one per chunk (what the policy predicted, and its constraint
+    errors when both grippers held the box)."""
 
-    KNOT_KEYS = ("t", "joints", "command", "holds", "opening", "box")
+    KNOT_KEYS = ("t", "joints", "command", "holds", "opening", "box", "held", "cmd_err",
+                 "internal", "wrench", "pad")  # fmt: skip
     CHUNK_KEYS = ("t", "actions", "held", "pos", "rot", "infer")
 
-    def __init__(self, env: BimanualBoxEnv, hold_rule: HoldRule) -> None:
-        self.env, self.hold_rule = env, hold_rule
+    def __init__(self, env: BimanualBoxEnv, hold_rule: HoldRule, execution: Execution) -> None:
+        self.env, self.hold_rule, self.execution = env, hold_rule, execution
         self.knots: dict[str, list] = {k: [] for k in self.KNOT_KEYS}
         self.chunks: dict[str, list] = {k: [] for k in self.CHUNK_KEYS}
 
     def knot(self, obs: dict) -> tuple[np.ndarray, np.ndarray, bool]:
-        """Record the knot of `obs`; (holds (2,), box pose (7,), on the target board)."""
+        """Record the knot of `obs` and mark it `OBS_HELD`; (holds (2,), box pose (7,), on the
+        target board)."""
         scene = self.env.scene
         holds = scene.finger_box_contacts().all(axis=1)
         box7 = scene.box_pose()  # recorded whether or not the policy observes it
+        held = self.hold_rule.both_hold(holds, obs[OBS_PREV_GRIP], float(box7[2]))
+        obs[OBS_HELD] = np.bool_(held)
+        cmd_err, internal = self.execution.knot()
+        wrench, pad, _ = self.execution.meter.knot()
         row = (float(obs["t"]), np.asarray(obs[OBS_JOINTS], dtype=np.float64), self.env.command,
-               holds, 2.0 * scene.finger_openings().mean(axis=1), box7)  # fmt: skip
+               holds, 2.0 * scene.finger_openings().mean(axis=1), box7, held, cmd_err, internal,
+               wrench, pad)  # fmt: skip
         for k, v in zip(self.KNOT_KEYS, row, strict=True):
             self.knots[k].append(v)
         return holds, box7, scene.box_on_target_board()
 
     def chunk(self, last: dict, a: np.ndarray, infer_s: float) -> None:
         """Record a prediction made from observation `last` (the latest knot's)."""
-        holds, box7 = self.knots["holds"][-1], self.knots["box"][-1]
-        held = self.hold_rule.both_hold(holds, last[OBS_PREV_GRIP], float(box7[2]))
+        held = bool(last[OBS_HELD])
         pos = rot = np.full(len(a), np.nan)
         if held:
             pos, rot = chunk_errors_cm_deg(last[OBS_JOINTS], a)
@@ -132,6 +148,12 @@ class _TrialLog:
             "holds": np.asarray(r["holds"], dtype=bool).reshape(-1, 2),
             "opening": np.asarray(r["opening"], dtype=np.float32).reshape(-1, 2),
             "box_pose": np.asarray(r["box"], dtype=np.float32).reshape(-1, 7),
+            "knot_held": np.asarray(r["held"], dtype=bool),
+            "cmd_pos_cm": 100.0 * np.asarray(r["cmd_err"], dtype=np.float64)[:, 0],
+            "cmd_rot_deg": np.degrees(np.asarray(r["cmd_err"], dtype=np.float64)[:, 1]),
+            "internal_force": np.asarray(r["internal"], dtype=np.float32).reshape(-1, 6),
+            "grip_wrench": np.asarray(r["wrench"], dtype=np.float32).reshape(-1, 2, 6),
+            "pad_normal": np.asarray(r["pad"], dtype=np.float32).reshape(-1, 2, 2),
             "chunk_t": np.asarray(c["t"]),
             "chunks": np.asarray(c["actions"], dtype=np.float32).reshape(-1, H, 16),
             "chunk_held": np.asarray(c["held"], dtype=bool),
@@ -139,6 +161,17 @@ class _TrialLog:
             "chunk_rot_deg": np.asarray(c["rot"], dtype=np.float64).reshape(-1, H),
             "chunk_infer_s": np.asarray(c["infer"], dtype=np.float32),
         }
+
+
+class ExecutingRobot(SimRobot):
+    """The sim arms with the execution's per-physics-step hook on every command."""
+
+    def __init__(self, env: BimanualBoxEnv, execution: Execution) -> None:
+        super().__init__(env)
+        self.execution = execution
+
+    def apply(self, command: np.ndarray, duration: float) -> None:
+        self.env.apply(command, duration, hook=self.execution)
 
 
 def run_trial(
@@ -160,18 +193,19 @@ def run_trial(
     obs["t"] = np.float64(env.time)
     policy.reset(seed)
     box0 = env.box_start
-    log = _TrialLog(env, cfg.hold_rule)
+    execution = Execution(cfg.execution, env.scene)
+    log = _TrialLog(env, cfg.hold_rule, execution)
     early_stop = EarlyStop(cfg.settle_s, env.config.outcome)
 
     def before_predict() -> None:
         if should_stop is not None and should_stop():
             raise TrialCancelled(f"trial {index} cancelled")
 
-    source = PolicySource(policy, log.chunk, before_predict)
+    source = PolicySource(policy, log.chunk, before_predict, execution)
     source.observe(obs)
     log.knot(obs)
     tick_s = 1.0 / env.config.control_hz
-    robot = SimRobot(env)
+    robot = ExecutingRobot(env, execution)
     loop = EpisodeLoop(robot, Commander(robot.command, tick_s), tick_s)
     stop_reason = "time limit"
     while env.time < cfg.time_limit - 1e-9:
@@ -191,6 +225,7 @@ def run_trial(
     verdict = env.verdict()
     arrays = log.arrays(H)
     held = arrays["chunk_held"]
+    knot_held = arrays["knot_held"]
     meta = {
         "format_version": FORMAT_VERSION,
         "index": int(index),
@@ -216,6 +251,15 @@ def run_trial(
             "position_cm": error_stats(arrays["chunk_pos_cm"][held]),
             "orientation_deg": error_stats(arrays["chunk_rot_deg"][held]),
         },
+        "execution": cfg.execution.describe(),
+        "command_errors": {
+            "position_cm": error_stats(arrays["cmd_pos_cm"]),
+            "orientation_deg": error_stats(arrays["cmd_rot_deg"]),
+        },
+        "projection": execution.projection_stats(),
+        "force": force_summary(
+            arrays["internal_force"], knot_held, arrays["pad_normal"], arrays["grip_wrench"]
+        ),  # fmt: skip
         "timing": {
             "wall_s": time.perf_counter() - wall0,
             "infer_s": source.infer_s,

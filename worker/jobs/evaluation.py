@@ -54,6 +54,10 @@ def page_summary(s: dict[str, Any]) -> dict[str, Any]:
                 "rot_deg": e["histogram_orientation_deg"],
             },  # fmt: skip
             "timing": s["timing"],
+            "execution": s["execution"],
+            "command_errors": s["command_errors"],
+            "projection": s["projection"],
+            "force": s["force"],
             "artifacts": {k: v for k, v in s["artifacts"].items() if k != "dir"},
             "restarts": s["restarts"],
             "resumed": s["resumed"],
@@ -77,7 +81,24 @@ def _policy_factory(ctx: JobContext, params: EvaluateParams):  # noqa: ANN202
     kwargs: dict[str, Any] = {"path": str(path)}
     if params.num_inference_steps:
         kwargs["num_inference_steps"] = params.num_inference_steps
+    if params.execution == "guide":
+        kwargs["guidance"] = {
+            "scale": params.guidance_scale, "schedule": params.guidance_schedule
+        }  # fmt: skip
     return policy_factory("checkpoint", **kwargs), label
+
+
+def execution_config(params: EvaluateParams):  # noqa: ANN201
+    """The rollout's `ExecutionConfig` from the evaluation options."""
+    from worker.evaluation.execution import ExecutionConfig
+    from worker.evaluation.projection import ProjectionConfig
+    from worker.policy.guidance import GuidanceConfig
+
+    return ExecutionConfig(
+        mode=params.execution,
+        projection=ProjectionConfig(params.leader, params.project_interpolation),
+        guide=GuidanceConfig(params.guidance_scale, params.guidance_schedule),
+    )
 
 
 def evaluation_world(ctx: JobContext, params: EvaluateParams) -> WorldConfig:
@@ -103,6 +124,7 @@ def run_evaluate(ctx: JobContext, params: EvaluateParams) -> dict[str, Any]:
     cfg = RolloutConfig(
         distribution=params.distribution,
         time_limit=params.max_duration_s,
+        execution=execution_config(params),
     )
     summary = evaluate(
         factory,
@@ -154,6 +176,9 @@ def run_evaluate(ctx: JobContext, params: EvaluateParams) -> dict[str, Any]:
                         "t_placed": t["t_placed"],
                         "t_end": t["t_end"],
                         "n_chunks": t["n_chunks"],
+                        "f_int_mean": t["force"]["f_mean"],
+                        "f_int_max": t["force"]["f_max"],
+                        "cmd_pos_cm_max": t["command_position_cm"]["max"],
                     },  # fmt: skip
                     artifact_path=str(rel / "trials" / t["artifact"]) if t["artifact"] else None,
                 )

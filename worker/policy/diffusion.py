@@ -19,6 +19,7 @@ import numpy as np
 import torch
 
 EpsModel = Callable[[torch.Tensor, torch.Tensor], torch.Tensor]
+Guide = Callable[[torch.Tensor, int], torch.Tensor]  # (x̂0, step index) -> x̂0 (guidance.py)
 
 
 def squaredcos_betas(num_steps: int, max_beta: float = 0.999, s: float = 0.008) -> np.ndarray:
@@ -70,7 +71,9 @@ class NoiseSchedule:
         return x0.clamp(-1.0, 1.0) if self.clip_sample else x0
 
     def ddim_step(self, x_t: torch.Tensor, eps: torch.Tensor, t: int, t_prev: int) -> torch.Tensor:
-        x0 = self.predict_x0(x_t, eps, t)
+        return self.ddim_from_x0(self.predict_x0(x_t, eps, t), eps, t_prev)
+
+    def ddim_from_x0(self, x0: torch.Tensor, eps: torch.Tensor, t_prev: int) -> torch.Tensor:
         ab_prev = self._alpha_prev(t_prev)
         return math.sqrt(ab_prev) * x0 + math.sqrt(1 - ab_prev) * eps
 
@@ -82,11 +85,20 @@ class NoiseSchedule:
         t_prev: int,
         generator: torch.Generator | None = None,
     ) -> torch.Tensor:
+        return self.ddpm_from_x0(x_t, self.predict_x0(x_t, eps, t), t, t_prev, generator)
+
+    def ddpm_from_x0(
+        self,
+        x_t: torch.Tensor,
+        x0: torch.Tensor,
+        t: int,
+        t_prev: int,
+        generator: torch.Generator | None = None,
+    ) -> torch.Tensor:
         ab = float(self.alphas_cumprod[t])
         ab_prev = self._alpha_prev(t_prev)
         alpha = ab / ab_prev
         beta = 1 - alpha
-        x0 = self.predict_x0(x_t, eps, t)
         mean = (math.sqrt(ab_prev) * beta / (1 - ab)) * x0 + (
             math.sqrt(alpha) * (1 - ab_prev) / (1 - ab)
         ) * x_t
@@ -105,17 +117,28 @@ class NoiseSchedule:
         generator: torch.Generator | None = None,
         device: torch.device | str = "cpu",
         dtype: torch.dtype = torch.float32,
+        guide: Guide | None = None,
     ) -> torch.Tensor:
-        """Run the reverse process from N(0, I); `eps_model(x_t, t (B,))` predicts the noise."""
+        """Run the reverse process from N(0, I); `eps_model(x_t, t (B,))` predicts the noise.
+
+        `guide(x̂0, i)` may replace the clean estimate of denoising step i (0 = the first)
+        before the step uses it (constraint guidance); without one the steps are the plain ones.
+        """
         if method not in ("ddim", "ddpm"):
             raise ValueError(f"unknown sampler {method!r} (ddim or ddpm)")
         x = _randn(shape, generator, torch.device(device), dtype)
         steps = self.timesteps(num_inference_steps)
         ratio = self.num_train_timesteps // num_inference_steps
-        for t in steps:
+        for i, t in enumerate(steps):
             t_batch = torch.full((shape[0],), t, device=device, dtype=torch.long)
             eps = eps_model(x, t_batch)
-            if method == "ddim":
+            if guide is not None:
+                x0 = guide(self.predict_x0(x, eps, t), i)
+                if method == "ddim":
+                    x = self.ddim_from_x0(x0, eps, t - ratio)
+                else:
+                    x = self.ddpm_from_x0(x, x0, t, t - ratio, generator)
+            elif method == "ddim":
                 x = self.ddim_step(x, eps, t, t - ratio)
             else:
                 x = self.ddpm_step(x, eps, t, t - ratio, generator)

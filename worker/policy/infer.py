@@ -17,6 +17,7 @@ import numpy as np
 import torch
 
 from worker.policy.checkpoint import Checkpoint, load_policy
+from worker.policy.guidance import ConstraintGuidance
 from worker.policy.policy import DiffusionPolicy, ObsActionSpec
 from worker.policy.train import resolve_device
 
@@ -61,8 +62,11 @@ class PolicyRunner:
     def n_obs_steps(self) -> int:
         return self.policy.cfg.n_obs_steps
 
-    def predict(self, obs: Mapping[str, np.ndarray]) -> np.ndarray:
-        """(n_obs_steps, ...) per key (oldest first) -> (horizon, action_dim) float32 chunk."""
+    def predict(
+        self, obs: Mapping[str, np.ndarray], guidance: ConstraintGuidance | None = None
+    ) -> np.ndarray:
+        """(n_obs_steps, ...) per key (oldest first) -> (horizon, action_dim) float32 chunk;
+        `guidance`: sample toward the grasp constraint (guidance.py)."""
         batch = {}
         keys = [k for k, _ in self.spec.lowdim] + [k for k, _ in self.spec.cameras]
         missing = [k for k in keys if k not in obs]
@@ -73,11 +77,14 @@ class PolicyRunner:
             if v.shape[0] != self.n_obs_steps:
                 raise ValueError(f"{k}: need the last {self.n_obs_steps} steps, got {v.shape}")
             batch[k] = torch.from_numpy(np.ascontiguousarray(v))[None]
-        return self.predict_batch(batch)[0]
+        return self.predict_batch(batch, guidance)[0]
 
-    def predict_batch(self, obs: Mapping[str, torch.Tensor]) -> np.ndarray:
+    def predict_batch(
+        self, obs: Mapping[str, torch.Tensor], guidance: ConstraintGuidance | None = None
+    ) -> np.ndarray:
         """Batched variant: obs[key] (B, n_obs_steps, ...) -> (B, horizon, action_dim)."""
         out = self.policy.predict_action(
-            obs, self.num_inference_steps, self.sampler, generator=self.generator
-        )
+            obs, self.num_inference_steps, self.sampler, generator=self.generator,
+            guidance=guidance,
+        )  # fmt: skip
         return out.cpu().numpy().astype(np.float32)

@@ -23,6 +23,7 @@ from worker.data.store import is_image_key
 from worker.data.views import EpisodeSource
 from worker.policy.diffusion import NoiseSchedule
 from worker.policy.encoders import ObsEncoder
+from worker.policy.guidance import ConstraintGuidance
 from worker.policy.nets import ConditionalUnet1D
 from worker.policy.normalize import LinearNormalizer
 
@@ -164,21 +165,30 @@ class DiffusionPolicy(nn.Module):
         num_inference_steps: int | None = None,
         sampler: str | None = None,
         generator: torch.Generator | None = None,
+        guidance: ConstraintGuidance | None = None,
     ) -> torch.Tensor:
-        """Sample action chunks (B, horizon, Da) in dataset units."""
+        """Sample action chunks (B, horizon, Da) in dataset units; `guidance` pulls the
+        samples toward the grasp constraint (worker/policy/guidance.py)."""
         d = self.cfg.diffusion
         cond = self.encode_obs(obs)
         B = cond.shape[0]
+        n_steps = num_inference_steps or d.num_inference_steps
 
         def eps(x: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
             return self.unet(x, t, cond)
 
+        guide = None
+        if guidance is not None:
+            guide = guidance.bind(
+                self.normalizer, self.spec.action_key, n_steps, self.schedule.clip_sample
+            )
         x = self.schedule.sample(
             eps,
             (B, self.cfg.horizon, self.spec.action_dim),
-            num_inference_steps or d.num_inference_steps,
+            n_steps,
             method=sampler or d.sampler,
             generator=generator,
             device=self.device,
+            guide=guide,
         )
         return self.normalizer.unnormalize(self.spec.action_key, x)

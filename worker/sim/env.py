@@ -16,6 +16,7 @@ its seed / box pose and the actions, not on earlier episodes in the same process
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Protocol
 
 import numpy as np
 
@@ -34,6 +35,16 @@ class EnvConfig:
     control_hz: float = 10.0
     monitor_every: int = 4  # physics steps between outcome-monitor samples (60 Hz)
     outcome: OutcomeConfig = field(default_factory=OutcomeConfig)
+
+
+class StepHook(Protocol):
+    """Per-physics-step access to a command's first-order hold (`BimanualBoxEnv.apply`)."""
+
+    def target(self, q14: np.ndarray, alpha: float) -> np.ndarray:
+        """The joint target to send at hold fraction alpha (return q14 to keep it)."""
+
+    def stepped(self) -> None:
+        """Called after each physics step (contact forces are those of that step)."""
 
 
 def sample_box_pose(rng: np.random.Generator, distribution: str = "train") -> BoxPose2D:
@@ -78,8 +89,13 @@ class BimanualBoxEnv:
         self.monitor.sample()
         return self.observe()
 
-    def apply(self, action: np.ndarray, duration: float | None = None) -> None:
-        """Move to `action` (16,) over `duration` s with a first-order hold; no observation."""
+    def apply(
+        self, action: np.ndarray, duration: float | None = None, hook: StepHook | None = None
+    ) -> None:
+        """Move to `action` (16,) over `duration` s with a first-order hold; no observation.
+
+        `hook` (evaluation options) sees every physics step: it may replace the interpolated
+        joint target and reads the contacts after the step; without one nothing changes."""
         a = np.asarray(action, dtype=float)
         if a.shape != (16,):
             raise ValueError(f"action must have shape (16,), got {a.shape}")
@@ -95,9 +111,14 @@ class BimanualBoxEnv:
         while self._steps < n_end:
             t = (self._steps + 1) * dt
             alpha = min(1.0, max(0.0, (t - t0) / dur)) if dur > 0 else 1.0
-            s.set_targets(q0 + alpha * (q1 - q0), g0 + alpha * (g1 - g0))
+            q = q0 + alpha * (q1 - q0)
+            if hook is not None:
+                q = hook.target(q, alpha)
+            s.set_targets(q, g0 + alpha * (g1 - g0))
             s.step()
             self._steps += 1
+            if hook is not None:
+                hook.stepped()
             if self._steps % every == 0:
                 self.monitor.sample()
         self._q_cmd, self._grip_cmd = q1.copy(), g1.copy()

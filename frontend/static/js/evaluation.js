@@ -3,6 +3,14 @@
 
 document.addEventListener("DOMContentLoaded", () => {
   const body = document.getElementById("eval-jobs-body");
+  const execution = document.getElementById("eval-execution");
+  const showOptions = () => {
+    for (const mode of ["project", "guide"]) {
+      document.querySelectorAll(`.exec-${mode}`).forEach((el) => { el.hidden = execution.value !== mode; });
+    }
+  };
+  execution.addEventListener("change", showOptions);
+  showOptions();
 
   document.getElementById("eval-form").addEventListener("submit", async (ev) => {
     ev.preventDefault();
@@ -11,7 +19,16 @@ document.addEventListener("DOMContentLoaded", () => {
       n_trials: numberField("eval-trials"), seed: numberField("eval-seed"),
       processes: numberField("eval-procs"), max_duration_s: numberField("eval-limit"),
       world: field("eval-world") || undefined, grip_force_n: optionalNumber("eval-grip"),
+      execution: field("eval-execution"),
     };
+    if (params.execution === "project") {
+      params.leader = field("eval-leader");
+      params.project_interpolation = document.getElementById("eval-interp").checked;
+    }
+    if (params.execution === "guide") {
+      params.guidance_scale = numberField("eval-gscale");
+      params.guidance_schedule = field("eval-gsched");
+    }
     if (sel === "scripted") params.baseline = "scripted"; else params.policy_id = Number(sel);
     const job = await launchJob("evaluate", params);
     if (!job) return;
