@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from sqlalchemy import and_, exists, select, update
+from sqlalchemy import exists, select, update
 from sqlalchemy.orm import Session, aliased
 
 from control.models import Job, JobDependency, JobState, utcnow
@@ -88,18 +88,3 @@ def resolve_inputs(s: Session, job: Job) -> tuple[dict[str, Any], str | None]:
 def add_dependencies(s: Session, job_id: int, depends_on: list[int]) -> None:
     for d in sorted(set(depends_on)):
         s.add(JobDependency(job_id=job_id, depends_on_id=d))
-
-
-def dependants_of(s: Session, job_ids: list[int]) -> list[int]:
-    rows = s.scalars(select(JobDependency.job_id).where(JobDependency.depends_on_id.in_(job_ids)))
-    return list(rows)
-
-
-def has_dead_dependency(s: Session, job_id: int) -> bool:
-    dep = aliased(Job)
-    q = (
-        select(dep.id)
-        .join(JobDependency, and_(JobDependency.depends_on_id == dep.id))
-        .where(JobDependency.job_id == job_id, dep.state.in_(DEAD))
-    )
-    return s.scalar(q.limit(1)) is not None

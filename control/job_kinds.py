@@ -320,7 +320,6 @@ class StudySubsetsParams(JobParams):
     (control/studies.py)."""
 
     kind: ClassVar[str] = "study_subsets"
-    references: ClassVar[dict[str, str]] = {}
 
     name: DatasetName  # the study's name: subsets are "<name>-<size>-<level>"
     sizes: list[Annotated[int, Field(ge=1, le=10_000)]] = Field(min_length=1)
