@@ -10,6 +10,7 @@ source:
   n_episodes: 220  # headroom: a perturbation may drop episodes, the cells need 100 common ones
   seed: 300
   world: firm-16N
+  processes: 2
 sizes: [50, 100]
 levels:
   - {name: L0, eta: 0.0}
@@ -18,7 +19,9 @@ alpha: 0.01
 seed: 0
 train:
   preset: cpu
-  overrides: {}  # the step budget: e.g. {train.num_steps: 4000} to fit a wall-time budget
+  # The step budget: 8000 steps (half the preset's 16k) so that four trainings, two at a time,
+  # fit with generation and 400 trials in about two hours on a 2-core machine (docs/studies.md).
+  overrides: {train.num_steps: 8000}
   seeds: [0]
 evaluation:
   n_trials: 100
