@@ -187,6 +187,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, required=True)
     ap.add_argument("--scenario", choices=sorted(SCENARIOS), required=True)
     ap.add_argument("--realtime-priority", type=int)
+    ap.add_argument(
+        "--status-timeout", type=float, help="the watchdog's window in s (default: the config's)"
+    )
     ap.add_argument("--store", type=Path, help="teleop_lock: where the episode store goes")
     ap.add_argument("--box", type=float, nargs=3, default=(0.0, 0.6, 0.0), help="rollout")
     ap.add_argument("--seed", type=int, default=0, help="rollout: the policy's seed")
@@ -196,6 +199,8 @@ def main(argv: list[str] | None = None) -> int:
     config = replace(
         LcmRobotConfig(), lcm_url=args.lcm_url, realtime_priority=args.realtime_priority
     )
+    if args.status_timeout is not None:
+        config = replace(config, status_timeout=args.status_timeout)
     robot = IsolatedLcmRobot(config, log_path=args.log)  # the stream in its own process
     try:
         with robot:

@@ -23,6 +23,11 @@ from worker.robot.kinematics import X_LR_batch
 
 DRIVER = ("-m", "worker.hardware.fake_driver", "--lcm-url", NS_URL)
 RT = ("--realtime-priority", str(RT_PRIORITY))
+# Scenarios that test something other than the watchdog run with a wider window: a CI host may
+# refuse real-time scheduling, and then one scheduling hiccup past 50 ms (seen once in CI, 51 ms)
+# e-stops a test of recording or replay. The 50 ms default is what motion_then_fault and the
+# in-process watchdog tests hold the connector to.
+WIDE_WATCHDOG = ("--status-timeout", "0.25")
 BOX = (0.0, 0.6, 0.0)
 EARLY_COMMAND = f"""
 import lcm
@@ -49,6 +54,8 @@ class CellRun:
 def run_cell(
     netns: Netns, tmp: Path, scenario: str, *client_args: str, driver_args=(), logger=False
 ) -> CellRun:
+    if scenario != "motion_then_fault":
+        client_args = (*WIDE_WATCHDOG, *client_args)
     driver = netns.python(*DRIVER, *RT, *driver_args, stdout=subprocess.PIPE, text=True)
     ref = tmp / "lcm-logger.lcmlog" if logger else None
     if ref is not None:
