@@ -1,13 +1,19 @@
-"""Binomial GLM (logit link) fitted by iteratively reweighted least squares, with Wald
-intervals: the study's trends with uncertainty (does success rise with data, fall with
-perturbation?) instead of eyeballing bars. Pure numpy so the web app can fit it on request."""
+"""Binomial GLM (logit link) with Wald intervals, fitted by statsmodels: the study's trends with
+uncertainty (does success rise with data, fall with perturbation?) instead of eyeballing bars.
+The inputs are checked here first so that a degenerate study gets a reason in words (too few
+distinct cells, every trial failed) rather than statsmodels' perfect-separation warnings and an
+interval of ±1e8."""
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.stats import norm
+import statsmodels.api as sm
+from statsmodels.tools.sm_exceptions import PerfectSeparationWarning
+
+SEPARATED_SE = 1e3  # a logit coefficient's standard error this large means separation
 
 
 @dataclass(frozen=True)
@@ -51,31 +57,18 @@ def fit_binomial(
         raise ValueError(
             "not estimable: every trial " + ("failed" if y.sum() == 0 else "succeeded")
         )
-    beta = np.zeros(X.shape[1])
-    converged = False
-    for _ in range(max_iter):
-        eta = X @ beta
-        p = 1.0 / (1.0 + np.exp(-eta))
-        w = np.clip(m * p * (1 - p), 1e-12, None)
-        z = eta + (y - m * p) / w
-        new = np.linalg.solve(X.T @ (w[:, None] * X), X.T @ (w * z))
-        if np.max(np.abs(new - beta)) < tol:
-            beta, converged = new, True
-            break
-        beta = new
-    p = 1.0 / (1.0 + np.exp(-(X @ beta)))
-    w = np.clip(m * p * (1 - p), 1e-12, None)
-    cov = np.linalg.inv(X.T @ (w[:, None] * X))
-    se = np.sqrt(np.diag(cov))
-    q = float(norm.ppf(0.5 + confidence / 2))
-    with np.errstate(divide="ignore", invalid="ignore"):
-        dev_terms = 2 * (
-            np.where(y > 0, y * np.log(y / (m * p)), 0.0)
-            + np.where(m - y > 0, (m - y) * np.log((m - y) / (m * (1 - p))), 0.0)
-        )
+    model = sm.GLM(np.stack([y, m - y], axis=1), X, family=sm.families.Binomial())
+    with warnings.catch_warnings():
+        # statsmodels also warns for a saturated fit (fitted = observed proportions): not an error
+        warnings.simplefilter("ignore", PerfectSeparationWarning)
+        res = model.fit(method="IRLS", maxiter=max_iter, tol=tol)
+    if not res.converged or np.any(np.asarray(res.bse) > SEPARATED_SE):
+        raise ValueError("not estimable: the cells separate (an outcome is certain on one side)")
+    low_high = np.asarray(res.conf_int(alpha=1.0 - confidence))
     coefs = [
-        Coefficient(n, float(b), float(s), float(b - q * s), float(b + q * s), float(b / s),
-                    float(2 * norm.sf(abs(b / s))))
-        for n, b, s in zip(names, beta, se, strict=True)
-    ]  # fmt: skip
-    return GLMFit(coefs, int(len(y)), float(dev_terms.sum()), converged)
+        Coefficient(n, float(b), float(s), float(lo), float(hi), float(z), float(p))
+        for n, b, s, (lo, hi), z, p in zip(
+            names, res.params, res.bse, low_high, res.tvalues, res.pvalues, strict=True
+        )
+    ]
+    return GLMFit(coefs, int(len(y)), float(res.deviance), bool(res.converged))

@@ -44,3 +44,24 @@ def test_all_failures_are_not_estimable_rather_than_a_huge_interval():
     X = np.stack([np.ones(4), np.log([50, 100, 50, 100]), [0, 0, 0.005, 0.005]], 1)
     with pytest.raises(ValueError, match="every trial failed"):
         fit_binomial(X, np.zeros(4), np.full(4, 100), ["c", "log_size", "eta"])
+
+
+def test_separated_cells_are_not_estimable():
+    # size 50: 0 of 100, size 100: 100 of 100 -> the slope runs off to infinity
+    X = np.stack([np.ones(2), np.log([50.0, 100.0])], 1)
+    with pytest.raises(ValueError, match="separate"):
+        fit_binomial(X, np.array([0, 100]), np.array([100, 100]), ["c", "log_size"])
+
+
+def test_matches_a_non_saturated_fit_by_hand():
+    # three doses, two parameters: the score equations X^T (y - m p) = 0 hold at the estimate
+    X = np.stack([np.ones(3), [0.0, 1.0, 2.0]], 1)
+    y, m = np.array([10, 25, 31]), np.array([40, 40, 40])
+    fit = fit_binomial(X, y, m, ["c", "x"])
+    beta = np.array([fit.coef("c").estimate, fit.coef("x").estimate])
+    p = 1 / (1 + np.exp(-(X @ beta)))
+    np.testing.assert_allclose(X.T @ (y - m * p), 0.0, atol=1e-8)
+    w = m * p * (1 - p)
+    se = np.sqrt(np.diag(np.linalg.inv(X.T @ (w[:, None] * X))))
+    assert fit.coef("x").se == pytest.approx(se[1], rel=1e-5)  # last IRLS step's weights
+    assert fit.n_obs == 3 and fit.deviance > 0
