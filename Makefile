@@ -5,14 +5,14 @@ BIN     := $(VENV)/bin
 STAMP   := $(VENV)/.installed
 PYTEST_ARGS ?=
 
-.PHONY: run test test-slow test-all fuzz bench lint format migrate clean-venv lcmtypes
+.PHONY: run test test-postgres test-slow test-all fuzz bench lint format migrate clean-venv lcmtypes
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
 	# The CPU build of torch (docs/pitfalls.md: a plain `torch` pulls a multi-GB CUDA build).
 	$(BIN)/pip install --quiet torch==2.13.0
-	$(BIN)/pip install --quiet -e '.[dev]'
+	$(BIN)/pip install --quiet -e '.[dev,postgres,ray]'
 	touch $(STAMP)
 
 ## Start the app and one worker with embedded defaults (SQLite in ./var, 127.0.0.1:8000).
@@ -23,14 +23,20 @@ migrate: $(STAMP)
 	$(BIN)/python -m app migrate
 
 ## The whole default suite (unit, integration, browser e2e); slow tests are `make test-slow`.
+## The browser tests drive Chromium: tools/ensure_browser.sh finds or installs one, or names the
+## command that does.
 test: $(STAMP)
-	$(BIN)/python -m pytest $(PYTEST_ARGS)
+	@b=$$(tools/ensure_browser.sh $(BIN)/python) || exit 1; CLAB_CHROMIUM=$$b $(BIN)/python -m pytest $(PYTEST_ARGS)
+
+## The DB-facing tests (marker `db`) against a throwaway PostgreSQL server (tests/pg.py).
+test-postgres: $(STAMP)
+	$(BIN)/python -m tests.pg run -- $(BIN)/python -m pytest -m 'db and not sqlite and not slow' $(PYTEST_ARGS)
 
 test-slow: $(STAMP)
 	$(BIN)/python -m pytest -m slow $(PYTEST_ARGS)
 
 test-all: $(STAMP)
-	$(BIN)/python -m pytest -m '' $(PYTEST_ARGS)
+	@b=$$(tools/ensure_browser.sh $(BIN)/python) || exit 1; CLAB_CHROMIUM=$$b $(BIN)/python -m pytest -m '' $(PYTEST_ARGS)
 
 ## Schemathesis, every check, against `app serve` on a seeded temporary DB; fails on any 5xx or
 ## schema violation. FUZZ_SECONDS (default 300) bounds it; FUZZ_SEED replays a run.

@@ -1,5 +1,6 @@
 """Engine and session factories; SQLite gets WAL, foreign keys and a busy timeout on every
-connection, and a pool as large as the threads that may hold a session at once."""
+connection, PostgreSQL (psycopg 3, the `postgres` extra) a lock timeout of the same length, and
+both a pool as large as the threads that may hold a session at once."""
 
 from __future__ import annotations
 
@@ -38,7 +39,23 @@ def make_engine(url: str, pool_size: int = 8, busy_timeout_s: float = BUSY_TIMEO
             cur.close()
 
         return engine
-    return create_engine(url, pool_pre_ping=True, pool_size=pool_size, max_overflow=pool_size)
+    connect_args: dict[str, object] = {}
+    if is_postgres(url):
+        # the busy timeout's counterpart: a statement waiting longer than this for a row or
+        # table lock fails with lock_not_available, which the queue retries as transient
+        connect_args["options"] = f"-c lock_timeout={int(busy_timeout_s * 1000)}"
+    return create_engine(
+        url,
+        pool_pre_ping=True,
+        pool_size=pool_size,
+        max_overflow=pool_size,
+        connect_args=connect_args,
+    )
+
+
+def is_postgres(url: str) -> bool:
+    """`postgresql://` or `postgresql+<driver>://` (psycopg 3 is the tested one)."""
+    return url.split(":", 1)[0].split("+", 1)[0] == "postgresql"
 
 
 def make_session_factory(engine: Engine) -> sessionmaker[Session]:

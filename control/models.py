@@ -12,6 +12,7 @@ from typing import Any
 
 from sqlalchemy import (
     JSON,
+    BigInteger,
     Boolean,
     DateTime,
     Float,
@@ -153,7 +154,7 @@ class Episode(Base):
     dataset_id: Mapped[int] = mapped_column(ForeignKey("datasets.id", ondelete="CASCADE"))
     index: Mapped[int] = mapped_column(Integer)
     length: Mapped[int] = mapped_column(Integer, default=0)
-    seed: Mapped[int | None] = mapped_column(Integer, nullable=True)
+    seed: Mapped[int | None] = mapped_column(BigInteger, nullable=True)  # seeds are uint32
     outcome_auto: Mapped[str | None] = mapped_column(String(8), nullable=True)
     outcome_manual: Mapped[str | None] = mapped_column(String(8), nullable=True)
     include: Mapped[bool] = mapped_column(Boolean, default=True)
@@ -228,7 +229,7 @@ class EvalTrial(Base):
     id: Mapped[int] = mapped_column(primary_key=True)
     run_id: Mapped[int] = mapped_column(ForeignKey("eval_runs.id", ondelete="CASCADE"))
     index: Mapped[int] = mapped_column(Integer)
-    seed: Mapped[int] = mapped_column(Integer)
+    seed: Mapped[int] = mapped_column(BigInteger)  # SeedSequence's uint32: past int4
     outcome: Mapped[str | None] = mapped_column(String(8), nullable=True)
     box_pose: Mapped[list[Any]] = mapped_column(default=list)
     metrics: Mapped[dict[str, Any]] = mapped_column(default=dict)

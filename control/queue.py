@@ -1,12 +1,15 @@
 """The job queue, in the DB: enqueue, claim under a lease, heartbeat, finish, cancel, retry.
 
-Claiming is an optimistic conditional UPDATE (`... WHERE id = :id AND <still claimable>`): the
-database applies it atomically, so of two workers racing for a job exactly one sees rowcount 1.
-This works the same on SQLite and PostgreSQL without table locks.
+Claiming is a conditional UPDATE (`... WHERE id = :id AND <still claimable>`): the database
+applies it atomically, so of two workers racing for a job exactly one sees rowcount 1. On
+SQLite (one writer at a time) the candidate is a plain SELECT and a loser tries the next row.
+On PostgreSQL the candidate is `SELECT ... FOR UPDATE SKIP LOCKED`: concurrent workers lock
+different rows instead of all aiming at the oldest one, so none loses a race and none waits.
 
 Every method is one short transaction, retried with backoff when the DB reports a transient
-lock (SQLite's busy timeout ran out under a burst of writers); a heartbeat that still cannot
-write gives up quietly (the next one extends the lease), so a lock never fails a job.
+lock (SQLite's busy timeout ran out under a burst of writers; PostgreSQL's lock timeout, a
+deadlock or a serialization failure); a heartbeat that still cannot write gives up quietly (the
+next one extends the lease), so a lock never fails a job.
 """
 
 from __future__ import annotations
@@ -75,10 +78,23 @@ def validate_params(kind: str, params: dict[str, Any]) -> dict[str, Any]:
     return schema.model_validate(params).model_dump(mode="json")
 
 
+# PostgreSQL SQLSTATEs after which the same transaction, run again, succeeds: serialization
+# failure, deadlock detected (one of the two is rolled back), lock timeout
+TRANSIENT_SQLSTATES = ("40001", "40P01", "55P03")
+NAME_LOCK = 0x636C6162  # the advisory lock that serializes dataset-name reservations ("clab")
+
+
 def is_transient(err: OperationalError) -> bool:
     """A lock or busy error: the same statement succeeds once the other writer is done."""
+    if getattr(err.orig, "sqlstate", None) in TRANSIENT_SQLSTATES:
+        return True
     text = str(err.orig).lower()
     return "locked" in text or "busy" in text
+
+
+def on_postgres(s: Session) -> bool:
+    """The session's DB is PostgreSQL (SKIP LOCKED, advisory locks); else SQLite."""
+    return s.get_bind().dialect.name == "postgresql"
 
 
 def retrying(op: Callable[[], T], budget_s: float = RETRY_BUDGET_S) -> T:
@@ -106,7 +122,11 @@ def dataset_name_taken(
     s: Session, name: str, except_job: int | None = None, except_dataset: int | None = None
 ) -> bool:
     """A dataset has this name, or a queued/running job will create one with it (the job or
-    dataset being created is not counted against itself)."""
+    dataset being created is not counted against itself). On PostgreSQL the check first takes
+    a transaction-scoped advisory lock: two concurrent reservations of one name (which read
+    committed would both let pass) run one after the other, as SQLite's write lock makes them."""
+    if on_postgres(s):
+        s.execute(select(func.pg_advisory_xact_lock(NAME_LOCK)))
     key = name_key(name)
     rows = s.execute(
         select(Dataset.id, Dataset.name).where(func.lower(Dataset.name) == name.lower())
@@ -127,7 +147,8 @@ def check_references(
 ) -> None:
     """Ids in params must exist; a dataset-creating job's name must be free (of datasets and
     of the names pending jobs reserved). Run it after the job's INSERT: SQLite then holds the
-    write lock, so two racing submissions of one name cannot both pass."""
+    write lock (PostgreSQL the name lock), so two racing submissions of one name cannot both
+    pass."""
     schema = JOB_KINDS[kind]
     for field, table in schema.references.items():
         value = params.get(field)
@@ -299,6 +320,8 @@ class JobQueue:
                     .order_by(Job.id)
                     .limit(1)
                 )
+                if on_postgres(s):  # lock the candidate; rows other workers hold are skipped
+                    stmt = stmt.with_for_update(skip_locked=True, of=Job)
                 if kinds:
                     stmt = stmt.where(Job.kind.in_(kinds))
                 if job_id is not None:

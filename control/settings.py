@@ -60,6 +60,12 @@ class Settings(BaseSettings):
     max_attempts: int = Field(default=3, ge=1, description="Claims per job before it fails")
     worker_poll_seconds: float = Field(default=0.5, gt=0)
     teleop_port_range: tuple[int, int] = (8080, 8099)
+    ray_address: str | None = Field(
+        default=None,
+        description="Run evaluation trials and training on a Ray cluster: 'auto' (the node's "
+        "cluster), 'ray://head:10001' (a client), or 'local' (an in-process cluster); unset: "
+        "the local process pool, and nothing imports ray (docs/SCALE.md)",
+    )
 
     @field_validator("allowed_hosts", mode="before")
     @classmethod
@@ -67,6 +73,18 @@ class Settings(BaseSettings):
         if isinstance(value, str):
             return [h.strip() for h in value.split(",") if h.strip()]
         return value
+
+    @field_validator("ray_address")
+    @classmethod
+    def _ray_address_shape(cls, value: str | None) -> str | None:
+        if value is None or not value.strip():
+            return None
+        value = value.strip()
+        if value in ("auto", "local") or "://" in value or ":" in value:
+            return value
+        raise ValueError(
+            "CLAB_RAY_ADDRESS must be 'auto', 'local', 'ray://host:port' or 'host:port'"
+        )
 
     @field_validator("api_token")
     @classmethod

@@ -34,8 +34,59 @@ def wait_until(predicate, timeout: float = 30.0, interval: float = 0.05, what: s
     raise AssertionError(f"timed out after {timeout:.0f}s waiting for {what}")
 
 
+TEST_DB_ENV = "CLAB_TEST_DATABASE_URL"  # a server's admin URL: DB-facing tests run on it
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    config.addinivalue_line(
+        "markers", "db: uses the database (a data dir, settings or queue); `make test-postgres`"
+    )
+    config.addinivalue_line(
+        "markers", "sqlite: tests SQLite itself (pragmas, its file locks); not run on PostgreSQL"
+    )
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Every test that reaches the DB through the fixtures below is marked `db`: the
+    selection `make test-postgres` runs, so a new DB-facing test cannot be forgotten."""
+    for item in items:
+        if "database_url" in getattr(item, "fixturenames", ()):
+            item.add_marker(pytest.mark.db)
+
+
 @pytest.fixture
-def data_dir(tmp_path: Path) -> Path:
+def database_url(monkeypatch: pytest.MonkeyPatch) -> Iterator[str | None]:
+    """None (SQLite in the data dir) unless CLAB_TEST_DATABASE_URL names a server: then a fresh
+    database on it for this test, exported as CLAB_DATABASE_URL so that every Settings, the app
+    and worker processes started with `worker_env` use it; dropped afterwards."""
+    admin_url = os.environ.get(TEST_DB_ENV)
+    if not admin_url:
+        yield None
+        return
+    from tests.pg import fresh_database
+
+    with fresh_database(admin_url) as url:
+        monkeypatch.setenv("CLAB_DATABASE_URL", url)
+        yield url
+
+
+@pytest.fixture(scope="session")
+def postgres_admin_url() -> Iterator[str]:
+    """A PostgreSQL server for the tests of PostgreSQL itself (SKIP LOCKED, its locks): the one
+    CLAB_TEST_DATABASE_URL names, else a throwaway one for this session, so that they run in
+    the default suite too (.ci/run installs Debian's `postgresql`)."""
+    admin_url = os.environ.get(TEST_DB_ENV)
+    if admin_url:
+        yield admin_url
+        return
+    from tests.pg import running_server
+
+    with running_server() as server:
+        yield server.url()
+
+
+@pytest.fixture
+def data_dir(tmp_path: Path, database_url: str | None) -> Path:
     d = tmp_path / "var"
     d.mkdir()
     return d

@@ -10,6 +10,7 @@ import time
 from concurrent.futures import ThreadPoolExecutor
 
 import httpx
+import pytest
 
 from control.db import make_engine, make_session_factory
 from control.queue import JobQueue
@@ -81,6 +82,7 @@ def short_busy_queue(settings) -> JobQueue:
     return JobQueue(make_session_factory(engine), lease_seconds=3.0)
 
 
+@pytest.mark.sqlite
 def test_heartbeat_retries_through_a_transient_lock(settings, queue):
     job = queue.enqueue("noop", {})
     queue.claim("w")
@@ -95,6 +97,7 @@ def test_heartbeat_retries_through_a_transient_lock(settings, queue):
     assert reply.written and queue.get(job.id).progress == 0.5
 
 
+@pytest.mark.sqlite
 def test_heartbeat_never_raises_on_a_lock_that_outlasts_the_lease(settings, queue):
     job = queue.enqueue("noop", {})
     queue.claim("w")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import pytest
 from alembic import command
 from alembic.autogenerate import compare_metadata
 from alembic.migration import MigrationContext
@@ -45,6 +46,7 @@ def test_downgrade_to_base_and_back(data_dir):
     command.upgrade(cfg, "head")
 
 
+@pytest.mark.sqlite
 def test_sqlite_pragmas_wal_and_foreign_keys(settings):
     engine = make_engine(settings.db_url)
     with engine.connect() as conn:
@@ -88,8 +90,8 @@ def test_0002_backfills_worlds_from_the_old_grip_force_floats(data_dir):
     engine.dispose()
     import json
 
-    def world(raw: str) -> WorldConfig:
-        return WorldConfig.model_validate(json.loads(raw))
+    def world(raw: str | dict) -> WorldConfig:  # SQLite returns JSON text, PostgreSQL a dict
+        return WorldConfig.model_validate(json.loads(raw) if isinstance(raw, str) else raw)
 
     assert world(ds[1]) == WORLDS["firm-16N"] and world(ds[2]) == WORLDS["firm-16N"]
     assert world(ds[3]) == WORLDS["tight-9N"]

@@ -67,9 +67,7 @@ class RunningSystem:
 
 
 @pytest.fixture
-def system(tmp_path: Path) -> Iterator[RunningSystem]:
-    data_dir = tmp_path / "var"
-    data_dir.mkdir()
+def system(data_dir: Path) -> Iterator[RunningSystem]:
     sysm = RunningSystem(data_dir)
     try:
         sysm.wait_ready()

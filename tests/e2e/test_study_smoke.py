@@ -25,9 +25,7 @@ analysis: false
 
 
 @pytest.mark.e2e
-def test_smoke_study_end_to_end(tmp_path, browser_page):
-    data_dir = tmp_path / "var"
-    data_dir.mkdir()
+def test_smoke_study_end_to_end(tmp_path, data_dir, browser_page):
     system = RunningSystem(data_dir, workers=2)
     try:
         system.wait_ready()

@@ -30,9 +30,9 @@ from control.world import DEFAULT_WORLD, WORLDS, WorldConfig
 from worker.data.artifacts import write_atomic
 from worker.evaluation.constraint import error_stats, error_summary
 from worker.evaluation.interface import Policy
-from worker.evaluation.internal_force import run_force
+from worker.evaluation.internal_force import run_force, trial_force
 from worker.evaluation.outcomes import outcome_stats
-from worker.evaluation.parallel import TrialResult, run_trials
+from worker.evaluation.parallel import TrialResult, TrialRunner, run_trials
 from worker.evaluation.record import load_meta, load_trial
 from worker.evaluation.rollout import FORMAT_VERSION, RolloutConfig
 
@@ -218,7 +218,36 @@ def _resumable(out_dir: Path, i: int, seed: int, cfg: RolloutConfig) -> TrialRes
     if meta.get("run_seed") != seed or meta.get("distribution") != cfg.distribution:
         return None
     rec = load_trial(out_dir, i)
-    return TrialResult.from_arrays(meta, rec.arrays)
+    return TrialResult.from_arrays({**meta, "force": trial_force(meta, rec.arrays)}, rec.arrays)
+
+
+def resummarize(out_dir: str | Path) -> RunSummary:
+    """Rebuild a finished run's summary from its committed trial records (no rollout), with
+    each trial's force as `trial_force` reports it (an older record's recomputed from its
+    arrays), and write it to `out_dir/summary.json`:
+
+        .venv/bin/python -c "from worker.evaluation.evaluate import resummarize; \
+            resummarize('var/evals/job_000003')"
+    """
+    out_dir = Path(out_dir)
+    old = json.loads((out_dir / "summary.json").read_text())
+    results = []
+    for p in sorted((out_dir / "trials").glob("trial_*.json")):
+        i = int(p.stem.removeprefix("trial_"))
+        meta = load_meta(out_dir, i)
+        if meta is not None:
+            rec = load_trial(out_dir, i)
+            results.append(TrialResult.from_arrays(
+                {**meta, "force": trial_force(meta, rec.arrays)}, rec.arrays))  # fmt: skip
+    summary = summarize(
+        results, n_trials=old["n_trials"], seed=old["seed"], processes=old["processes"],
+        policy=old["policy"], status=old["status"], wall_s=old["timing"]["wall_s"],
+        restarts=old.get("restarts", 0), resumed=old.get("resumed", 0),
+        config=old.get("config"), out_dir=out_dir,
+    )  # fmt: skip
+    text = json.dumps(summary.to_dict(), indent=1, allow_nan=False)
+    write_atomic(out_dir / "summary.json", text.encode())
+    return summary
 
 
 def evaluate(
@@ -235,9 +264,11 @@ def evaluate(
     resume: bool = True,
     policy_label: str | None = None,
     max_restarts: int = 3,
+    runner: TrialRunner | None = None,
 ) -> RunSummary:
     """Evaluate a policy on `n_trials` trials of run `seed` in `world` (default: the default
-    world); see the module docstring."""
+    world); see the module docstring. `runner`: who executes the trials (default
+    `parallel.run_trials`; `ray_trials.run_trials_ray` on a Ray cluster)."""
     if n_trials < 1:
         raise ValueError("n_trials must be >= 1")
     world = world or WORLDS[DEFAULT_WORLD]
@@ -261,7 +292,7 @@ def evaluate(
         if on_progress is not None:
             on_progress(len(results), n_trials, _progress_message(results, n_trials))
 
-    run = run_trials(
+    run = (runner or run_trials)(
         policy_factory, [i for i in range(n_trials) if i not in done_idx], seed, world, cfg,
         out_dir, processes, on_result, should_cancel, max_restarts,
     )  # fmt: skip

@@ -19,6 +19,7 @@ from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Protocol
 
 import numpy as np
 
@@ -97,6 +98,26 @@ class RunOutcome:
     results: list[TrialResult]
     cancelled: bool
     restarts: int
+
+
+class TrialRunner(Protocol):
+    """How a run's trials are executed: `run_trials` (this process or a local pool) or
+    `ray_trials.run_trials_ray` (a Ray cluster); `evaluate(runner=...)` takes either."""
+
+    def __call__(
+        self,
+        factory: Callable[[], Policy],
+        indices: Iterable[int],
+        run_seed: int,
+        world: WorldConfig,
+        cfg: RolloutConfig,
+        out_dir: Path,
+        processes: int = 1,
+        on_result: Callable[[TrialResult], None] | None = None,
+        should_cancel: Callable[[], bool] | None = None,
+        max_restarts: int = 3,
+        poll_s: float = 0.2,
+    ) -> RunOutcome: ...
 
 
 def run_trials(

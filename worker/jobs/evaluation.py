@@ -113,6 +113,16 @@ def evaluation_world(ctx: JobContext, params: EvaluateParams) -> WorldConfig:
     return params.evaluation_world(training)
 
 
+def trial_runner(ctx: JobContext):  # noqa: ANN201
+    """The Ray runner when CLAB_RAY_ADDRESS is set (ray is imported only then), else None:
+    `evaluate` runs the trials in this process or its local pool."""
+    if not ctx.settings.ray_address:
+        return None
+    from worker.evaluation.ray_trials import ray_trial_runner
+
+    return ray_trial_runner(ctx.settings.ray_address)
+
+
 def run_evaluate(ctx: JobContext, params: EvaluateParams) -> dict[str, Any]:
     from worker.evaluation.evaluate import evaluate
     from worker.evaluation.rollout import RolloutConfig
@@ -137,6 +147,7 @@ def run_evaluate(ctx: JobContext, params: EvaluateParams) -> dict[str, Any]:
         on_progress=lambda done, total, msg: ctx.progress(done / total, msg),
         should_cancel=lambda: ctx.cancelled.is_set() or ctx.stop_event.is_set(),
         policy_label=label,
+        runner=trial_runner(ctx),
     ).to_dict()
     if summary["status"] == "cancelled":
         if ctx.stop_event.is_set() and not ctx.cancelled.is_set():

@@ -1,7 +1,8 @@
 """`train_policy`: Diffusion Policy on a dataset, reporting loss/ETA, resumable, cancellable.
 
 The run directory is keyed by the job id, so a retried job (its worker died) finds its own
-checkpoints and resumes; a cancelled job keeps its last checkpoint and its Policy row.
+checkpoints and resumes; a cancelled job keeps its last checkpoint and its Policy row. With
+CLAB_RAY_ADDRESS set the training itself runs as a Ray task (worker/jobs/ray_training.py).
 """
 
 from __future__ import annotations
@@ -56,24 +57,31 @@ def run_train_policy(ctx: JobContext, params: TrainPolicyParams) -> dict[str, An
         msg = f"step {step}/{total} loss {loss:.4f} ETA {_fmt_eta(metrics.get('eta_s'))}"
         ctx.progress(step / total, msg)
 
+    def should_cancel() -> bool:
+        return ctx.cancelled.is_set() or ctx.stop_event.is_set()
+
     try:
-        result = train_policy(
-            cfg,
-            view,
-            run_dir,
-            dataset_id=ds.id,
-            on_progress=on_progress,
-            should_cancel=lambda: ctx.cancelled.is_set() or ctx.stop_event.is_set(),
-            resume=True,
-        )
+        if ctx.settings.ray_address:  # the training runs as a Ray task (GPU when there is one)
+            from worker.jobs.ray_training import train_on_ray
+
+            result = train_on_ray(ctx.settings.ray_address, cfg, view, run_dir, ds.id,
+                                  on_progress, should_cancel)  # fmt: skip
+        else:
+            result = train_policy(cfg, view, run_dir, dataset_id=ds.id,
+                                  on_progress=on_progress, should_cancel=should_cancel,
+                                  resume=True)  # fmt: skip
     except (JobCancelled, JobInterrupted):
         _record_latest(ctx, policy_id, run_dir)  # the loop saved a checkpoint before raising
         raise
-    _record(ctx, policy_id, result.checkpoint, result.step, result.metrics)
-    if result.status == "cancelled":
+    if result is None:  # cancelled on Ray: the task saved its checkpoint and ended
+        _record_latest(ctx, policy_id, run_dir)
+    else:
+        _record(ctx, policy_id, result.checkpoint, result.step, result.metrics)
+    if result is None or result.status == "cancelled":
         if ctx.stop_event.is_set() and not ctx.cancelled.is_set():
             raise JobInterrupted("worker shutting down; training resumes from its checkpoint")
-        raise JobCancelled(f"cancelled at step {result.step}; checkpoint kept")
+        step = result.step if result is not None else "its last step"
+        raise JobCancelled(f"cancelled at step {step}; checkpoint kept")
     return {
         "policy_id": policy_id,
         "step": result.step,
