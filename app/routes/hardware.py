@@ -4,24 +4,54 @@ A session is a `hardware_session` worker job (docs/HARDWARE.md); while it runs i
 holds the connector's state (devices, rates, status ages, watchdog, e-stop, log path), written
 ten times a second. The e-stop here cancels the job: the worker e-stops the robot at its next
 beat. It is a convenience, not a safety function: the cell's own emergency stops come first.
+
+A rollout session records an evaluation run whose trials nobody classified: a person labels
+each trial's outcome (I-IV, with a note) on its page, `POST /api/evals/{run}/trials/{i}/label`,
+and the run's summary and hardware table are recomputed from the labels (control/hand_labels).
 """
 
 from __future__ import annotations
 
-from fastapi import APIRouter, Request
+import datetime as dt
+from typing import Annotated
+
+from fastapi import APIRouter, Path, Request
 from fastapi.responses import HTMLResponse
 from pydantic import BaseModel, Field
+from sqlalchemy import select
 
 from app.deps import QueueDep, SessionDep
 from app.errors import problem, responses
 from app.routes.pages import render
-from app.schemas import JobPublic, PathId, job_public
+from app.schemas import JobPublic, PathId, StrictBody, job_public
 from app.security import authenticated
+from control.db import ROW_ID_MAX
+from control.hand_labels import relabel
 from control.job_kinds import HardwareSessionParams
-from control.models import Job
+from control.models import EvalRun, EvalTrial, Job
+from control.vocab import OutcomeLabel
 
 router = APIRouter(tags=["hardware"])
 KIND = HardwareSessionParams.kind
+
+
+TrialIndex = Annotated[int, Path(ge=0, le=ROW_ID_MAX)]
+
+
+class TrialLabel(StrictBody):
+    """A person's verdict on one hardware trial."""
+
+    outcome: OutcomeLabel = Field(description="I full success, II single-gripper success, "
+                                              "III dropped, IV not lifted")  # fmt: skip
+    note: str = Field(default="", max_length=2000, description="what the labeller saw")
+
+
+class TrialLabelPublic(BaseModel):
+    run_id: int
+    index: int
+    outcome: str
+    label: dict = Field(description="note, labelled_at")
+    hardware: dict = Field(description="the run's hardware table after this label")
 
 
 class HardwareSessionPublic(BaseModel):
@@ -73,6 +103,38 @@ def estop(
     """E-stop the session: the worker stops commanding, holds the measured pose, and ends it."""
     _session_job(session, job_id)
     return session_public(queue.cancel(job_id), authenticated(request))
+
+
+@router.post(
+    "/api/evals/{run_id}/trials/{index}/label",
+    response_model=TrialLabelPublic,
+    responses=responses(404, 409),
+    tags=["evaluation"],
+)
+def label_trial(
+    run_id: PathId, index: TrialIndex, body: TrialLabel, session: SessionDep
+) -> TrialLabelPublic:
+    """Label a hardware trial's outcome by hand (again to correct it); the run's counts,
+    binary success with its Wilson interval and the hardware table follow the labels."""
+    run = session.get(EvalRun, run_id)
+    if run is None:
+        raise problem(404, f"evaluation run {run_id} not found", ["path", "run_id"])
+    if not (run.params or {}).get("labelled_by_hand"):
+        raise problem(409, f"run {run_id} was judged in simulation; only hardware runs are "
+                      "labelled by hand", ["path", "run_id"])  # fmt: skip
+    trial = session.scalar(
+        select(EvalTrial).where(EvalTrial.run_id == run_id, EvalTrial.index == index)
+    )
+    if trial is None:
+        raise problem(404, f"trial {index} of run {run_id} not found", ["path", "index"])
+    label = {"note": body.note, "labelled_at": dt.datetime.now(dt.UTC).isoformat()}
+    trial.outcome = body.outcome
+    trial.metrics = {**(trial.metrics or {}), "label": label}
+    session.flush()
+    run.summary = relabel(run.summary, [(t.outcome, t.metrics) for t in run.trials])
+    session.commit()
+    return TrialLabelPublic(run_id=run_id, index=index, outcome=body.outcome, label=label,
+                            hardware=run.summary["hardware"])  # fmt: skip
 
 
 @router.get("/hardware", response_class=HTMLResponse, include_in_schema=False)

@@ -31,10 +31,12 @@ class SessionPublic(BaseModel):
 
 
 class ReplayCreate(StrictBody):
-    """Exactly one of episode_id and trial_id."""
+    """Exactly one of episode_id, trial_id and session_job_id (a hardware session: its LCM
+    log)."""
 
     episode_id: RowId | None = None
     trial_id: RowId | None = None
+    session_job_id: RowId | None = None
 
 
 def session_public(job: Job, full: bool) -> SessionPublic:
@@ -69,11 +71,15 @@ def open_replay(
     request: Request, body: ReplayCreate, queue: QueueDep, session: SessionDep
 ) -> SessionPublic:
     """Reuse a live replay job of this episode / trial, or enqueue one."""
-    if (body.episode_id is None) == (body.trial_id is None):
-        raise problem(422, "give exactly one of episode_id and trial_id", ["body"])
-    field, model = ("episode_id", Episode) if body.episode_id else ("trial_id", EvalTrial)
+    given = [f for f in ("episode_id", "trial_id", "session_job_id") if getattr(body, f)]
+    if len(given) != 1:
+        raise problem(422, "give exactly one of episode_id, trial_id and session_job_id",
+                      ["body"])  # fmt: skip
+    field = given[0]
+    model = {"episode_id": Episode, "trial_id": EvalTrial, "session_job_id": Job}[field]
     value = getattr(body, field)
-    if session.get(model, value) is None:
+    row = session.get(model, value)
+    if row is None or (field == "session_job_id" and row.kind != "hardware_session"):
         raise problem(422, f"{field} not found", ["body", field])
     full = authenticated(request)
     for st in ("running", "queued"):
@@ -95,9 +101,22 @@ def replay_page(request: Request, episode_id: PathId, session: SessionDep) -> HT
 
 @router.get("/replay/trials/{trial_id}", response_class=HTMLResponse, include_in_schema=False)
 def trial_replay_page(request: Request, trial_id: PathId, session: SessionDep) -> HTMLResponse:
+    """The trial page: its replay and, for a hardware run, the hand label form."""
     trial = session.get(EvalTrial, trial_id)
     if trial is None:
         raise problem(404, f"trial {trial_id} not found", ["path", "trial_id"])
+    by_hand = bool((trial.run.params or {}).get("labelled_by_hand"))
     return request.app.state.templates.TemplateResponse(
-        request, "replay.html", {"trial": trial, "page": "evaluation"}
+        request, "replay.html", {"trial": trial, "by_hand": by_hand, "page": "evaluation"}
+    )
+
+
+@router.get("/replay/sessions/{job_id}", response_class=HTMLResponse, include_in_schema=False)
+def session_replay_page(request: Request, job_id: PathId, session: SessionDep) -> HTMLResponse:
+    """A hardware session's LCM log in the viewer (the arms as measured)."""
+    job = session.get(Job, job_id)
+    if job is None or job.kind != "hardware_session":
+        raise problem(404, f"hardware session {job_id} not found", ["path", "job_id"])
+    return request.app.state.templates.TemplateResponse(
+        request, "replay.html", {"trial": None, "session_job": job, "page": "hardware"}
     )

@@ -27,6 +27,7 @@ from worker.evaluation.policy_source import PolicySource
 from worker.hardware.fake_driver import FAULT_CHANNEL
 from worker.hardware.isolated import IsolatedLcmRobot
 from worker.hardware.lcm_robot import LcmRobotConfig
+from worker.hardware.motion import move_to
 from worker.hardware.safety import EStopped
 from worker.robot import fastse3
 from worker.robot.geometry import rot_z
@@ -67,17 +68,6 @@ def motion_then_fault(robot: IsolatedLcmRobot, args: argparse.Namespace) -> dict
     }
 
 
-def _move_to(robot: IsolatedLcmRobot, q14: np.ndarray, seconds: float = 1.5) -> None:
-    """A joint-space ramp to q14 at 10 Hz (the arms' own grippers kept)."""
-    q0, grip = robot.command[:14], robot.command[14:]
-    n = round(seconds * 10)
-    rows = np.asarray(
-        [q0 + (q14 - q0) * (0.5 - 0.5 * math.cos(math.pi * i / n)) for i in range(1, n + 1)]
-    )
-    loop = EpisodeLoop(robot, Commander(robot.command, 0.1), 0.1)
-    loop.run(JointCommandSource(rows, np.tile(grip, (n, 1))))
-
-
 def teleop_lock(robot: IsolatedLcmRobot, args: argparse.Namespace) -> dict:
     """Teleop with the lock on (left controls), recorded; the episode goes through the store
     and back, then its actions are replayed to the robot from its start."""
@@ -114,7 +104,7 @@ def teleop_lock(robot: IsolatedLcmRobot, args: argparse.Namespace) -> dict:
     )
 
     actions = data[ACTIONS]
-    _move_to(robot, data[OBS_JOINTS][0])
+    move_to(robot, data[OBS_JOINTS][0], 1.5)
     robot.begin_episode(data[OBS_JOINTS][0], tolerance=0.01)
     u_replay = robot.utime
     replay = EpisodeLoop(robot, Commander(robot.command, 0.1), 0.1)

@@ -20,6 +20,8 @@ from worker.hardware import session_log
 from worker.hardware.fake_driver import FakeDriverConfig
 from worker.hardware.isolated import IsolatedLcmRobot
 from worker.hardware.safety import EStopped, TargetJumpError
+from worker.sim import layout
+from worker.sim.env import sample_box_pose
 from worker.sim.scene import Q_HOME
 
 SIM = FakeDriverConfig(realtime_priority=RT_PRIORITY)
@@ -47,7 +49,13 @@ def test_calls_errors_and_estop_cross_the_process(tmp_path: Path) -> None:
         assert robot.time == pytest.approx(0.2)
         robot.drain()
         np.testing.assert_array_equal(robot.command, target)
-        assert set(robot.observe()) == {"joints", "prev_grip"}
+        obs = robot.observe()  # the simulated cell reports its box like motion capture would
+        assert set(obs) == {"joints", "prev_grip", "box_pose"}
+        assert obs["box_pose"][2] == pytest.approx(layout.BOX_HALF_Z, abs=1e-3)  # on the table
+        robot.place_box(7, "eval")  # what an operator does between trials
+        box = sample_box_pose(np.random.default_rng(7), "eval")
+        robot.apply(robot.command, 0.05)
+        np.testing.assert_allclose(robot.observe()["box_pose"][:2], [box.x, box.y], atol=1e-3)
         jump = robot.command
         jump[2] += 0.5
         with pytest.raises(TargetJumpError):  # raised in the child, re-raised here

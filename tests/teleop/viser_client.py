@@ -9,6 +9,7 @@ import threading
 
 import msgspec
 import viser
+import zstandard
 from viser import _messages
 from websockets.sync.client import connect
 
@@ -19,6 +20,7 @@ class ViserClient:
         self.ws = connect(ws_url, subprotocols=[f"viser-v{viser.__version__}"], max_size=None)
         self.received = 0
         self.bytes = 0
+        self.labels: dict[str, str] = {}  # GUI element label -> uuid, as the server sent them
         self._stop = threading.Event()
         self._reader = threading.Thread(target=self._read, daemon=True)
         self._reader.start()
@@ -38,6 +40,25 @@ class ViserClient:
                 return
             self.received += 1
             self.bytes += len(msg)
+            if isinstance(msg, bytes) and len(msg) >= 16:  # viser's framing: sizes, zstd msgpack
+                n = int.from_bytes(msg[8:16], "little")
+                inner = zstandard.ZstdDecompressor().decompress(
+                    msg[16 : 16 + n], max_output_size=int.from_bytes(msg[:8], "little")
+                )
+                self._find_labels(msgspec.msgpack.decode(inner))
+
+    def _find_labels(self, obj) -> None:  # noqa: ANN001
+        """Record every (label, uuid) of the GUI elements in a decoded server message."""
+        if isinstance(obj, dict):
+            props = obj.get("props")
+            label = props.get("label") if isinstance(props, dict) else obj.get("label")
+            if isinstance(label, str) and isinstance(obj.get("uuid"), str):
+                self.labels[label] = obj["uuid"]
+            for v in obj.values():
+                self._find_labels(v)
+        elif isinstance(obj, list):
+            for v in obj:
+                self._find_labels(v)
 
     def send(self, message: _messages.Message) -> None:
         self.ws.send(msgspec.msgpack.encode(message.as_serializable_dict()))

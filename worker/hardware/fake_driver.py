@@ -35,6 +35,8 @@ from worker.hardware.bus import Bus
 from worker.hardware.lcmtypes.drake import lcmt_iiwa_command, lcmt_schunk_wsg_command
 from worker.hardware.realtime import make_realtime
 from worker.robot.model import ARM_NAMES
+from worker.sim import layout
+from worker.sim.env import sample_box_pose
 from worker.sim.scene import ARM_JOINTS, FINGER_JOINTS, Q_HOME, BoxPose2D
 from worker.sim.world import make_env
 
@@ -111,6 +113,8 @@ class FakeDriver:
         self._delayed: list[tuple[float, int, str, bytes]] = []
         self._seq = 0
         self._lock = threading.Lock()
+        self._box7 = self.env.scene.box_pose()  # the newest box pose, read under _lock
+        self._box_request: tuple[int, str] | None = None  # (seed, distribution) to place next
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self.aborted: str | None = None
@@ -154,6 +158,17 @@ class FakeDriver:
         ack = {"arm": ARM_NAMES[arm], "device": device, "fault": kind, "t_wall": fault.t_wall}
         self.bus.publish(FAULT_ACK_CHANNEL, json.dumps(ack).encode())
         return fault
+
+    def box_pose(self) -> np.ndarray:
+        """The simulated box pose (7,) of the latest cycle: what motion capture would report."""
+        with self._lock:
+            return self._box7.copy()
+
+    def place_box(self, seed: int, distribution: str = "eval") -> None:
+        """Put the box at the pose `seed` draws from `distribution` at the next cycle (what an
+        operator does between trials on a cell), the arms where they are."""
+        with self._lock:
+            self._box_request = (int(seed), distribution)
 
     def abort(self, message: str) -> None:
         if self.aborted is None:
@@ -202,6 +217,9 @@ class FakeDriver:
             self._wsg_task()
         with self._lock:
             commands = [dev.command for dev in self.iiwa]
+            request, self._box_request = self._box_request, None
+        if request is not None:
+            self._move_box(*request)
         for a, cmd in enumerate(commands):
             sl = slice(7 * a, 7 * a + 7)
             valid = (
@@ -215,7 +233,19 @@ class FakeDriver:
         self.env.apply(np.concatenate([self.q_commanded, self.grip]), cfg.time_step)
         self._publish_iiwa()
         self._flush_delayed()
+        box7 = self.env.scene.box_pose()
+        with self._lock:
+            self._box7 = box7
         self.ticks += 1
+
+    def _move_box(self, seed: int, distribution: str) -> None:
+        """Place the box where `env.reset(seed, distribution)` would, at rest (no rebuild: a
+        rebuild would stall the 5 ms cycle past the connector's watchdog)."""
+        box = sample_box_pose(np.random.default_rng(seed), distribution)
+        c, scene = self.env.scene.client, self.env.scene
+        quat = (0.0, 0.0, math.sin(box.theta / 2), math.cos(box.theta / 2))
+        c.resetBasePositionAndOrientation(scene.box, (box.x, box.y, layout.BOX_HALF_Z), quat)
+        c.resetBaseVelocity(scene.box, (0, 0, 0), (0, 0, 0))
 
     def _measure(self) -> tuple[np.ndarray, np.ndarray]:
         scene = self.env.scene

@@ -12,6 +12,7 @@ parent goes away, and a parent's exception in a `with` body e-stops as in-proces
 from __future__ import annotations
 
 import multiprocessing as mp
+import threading
 from collections.abc import Callable
 from multiprocessing.connection import Connection
 from pathlib import Path
@@ -53,9 +54,9 @@ def _serve(
         cell = (bus, FakeDriver(bus, simulate))
         bus.start()
         cell[1].start()
-        robot = LcmRobot(config, bus=bus)
+        robot = LcmRobot(config, bus=bus, box_pose=cell[1].box_pose)  # simulated motion capture
     try:
-        _answer(conn, robot)
+        _answer(conn, robot, None if cell is None else cell[1])
     finally:
         robot.close()
         if cell is not None:
@@ -63,7 +64,7 @@ def _serve(
             cell[0].close()
 
 
-def _answer(conn: Connection, robot: LcmRobot) -> None:
+def _answer(conn: Connection, robot: LcmRobot, driver: FakeDriver | None = None) -> None:
     try:
         robot.connect()
         conn.send(("ok", _props(robot)))
@@ -82,7 +83,12 @@ def _answer(conn: Connection, robot: LcmRobot) -> None:
             conn.send(("ok", _props(robot)))
             return
         try:
-            value = getattr(robot, name)(*args) if name in CALLS else None
+            if name == "place_box":
+                if driver is None:
+                    raise RuntimeError("the real box is placed by hand")
+                value = driver.place_box(*args)
+            else:
+                value = getattr(robot, name)(*args) if name in CALLS else None
             conn.send(("ok", (value, _props(robot))))
         except Exception as err:  # noqa: BLE001 - re-raised in the parent
             conn.send(("error", err))
@@ -104,6 +110,8 @@ class IsolatedLcmRobot(Robot):
         self._conn: Connection | None = None
         self._proc: mp.process.BaseProcess | None = None
         self._props: dict[str, Any] = {"time": 0.0, "command": np.zeros(16), "utime": 0}
+        # One request at a time on the pipe: a teleop loop and the job's status beat share it.
+        self._pipe_lock = threading.Lock()
 
     # -- process ------------------------------------------------------------------------------
     def connect(self) -> IsolatedLcmRobot:
@@ -128,21 +136,23 @@ class IsolatedLcmRobot(Robot):
         return value
 
     def _call(self, name: str, *args: Any) -> Any:
-        if self._conn is None:
-            raise RuntimeError("not connected")
-        self._conn.send((name, args))
-        value, self._props = self._reply()
+        with self._pipe_lock:
+            if self._conn is None:
+                raise RuntimeError("not connected")
+            self._conn.send((name, args))
+            value, self._props = self._reply()
         return value
 
     def close(self) -> None:
-        if self._conn is not None:
-            try:
-                self._conn.send(("close", ()))
-                self._props = self._reply()
-            except (EOFError, BrokenPipeError, OSError):
-                pass
-            self._conn.close()
-            self._conn = None
+        with self._pipe_lock:
+            if self._conn is not None:
+                try:
+                    self._conn.send(("close", ()))
+                    self._props = self._reply()
+                except (EOFError, BrokenPipeError, OSError):
+                    pass
+                self._conn.close()
+                self._conn = None
         if self._proc is not None:
             self._proc.join(timeout=5.0)
             if self._proc.is_alive():
@@ -210,6 +220,10 @@ class IsolatedLcmRobot(Robot):
 
     def state(self) -> dict:
         return self._call("state")
+
+    def place_box(self, seed: int, distribution: str = "eval") -> None:
+        """The simulated cell only: put its box where `seed` draws it (`FakeDriver.place_box`)."""
+        self._call("place_box", seed, distribution)
 
     def start_outcome(self) -> None:
         """Nothing to start: no classifier watches the real box."""

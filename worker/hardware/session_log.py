@@ -24,6 +24,11 @@ from worker.hardware.lcmtypes.drake import (
 )
 
 
+def log_name(job_id: int) -> str:
+    """Where a hardware session job's LCM log lives, relative to the data dir."""
+    return f"hardware/session_{job_id:06d}.lcmlog"
+
+
 @dataclass
 class Stream:
     """One channel: log timestamps (host us, when the bus heard it) and decoded messages."""
@@ -132,3 +137,45 @@ def check(
         report["arms"][ch.suffix] = arm
     report["ok"] = ok and len(report["arms"]) == 2
     return report
+
+
+def measured_trajectory(
+    log: SessionLog,
+    suffixes: tuple[str, str] = proto.SUFFIXES,
+    hz: float = 50.0,
+    window_utime: tuple[int, int] | None = None,
+) -> dict[str, np.ndarray]:
+    """What the arms did, for the viewer: on a `hz` grid of the log's clock (host us, when the
+    bus heard each status) over the span where both arms reported valid status, the newest
+    measured joints of each arm ("joints" (T, 14)), each gripper's measured finger separation
+    ("separation_mm" (T, 2)) and the grid times in s from its start ("t" (T,)); `window_utime`
+    keeps only that part of the log (an episode's or a trial's)."""
+    chans = proto.channels(suffixes)
+    arms = []
+    for ch in chans:
+        s = log.stream(ch.iiwa_status)
+        valid = [i for i, m in enumerate(s.messages) if m.utime != proto.NO_TIME]
+        if not valid:
+            raise ValueError(f"{ch.iiwa_status}: no valid status in {log.path}")
+        t = np.asarray([s.t_log[i] for i in valid], dtype=np.int64)
+        q = np.asarray([s.messages[i].joint_position_measured for i in valid], dtype=float)
+        arms.append((t, q))
+    t0 = max(t[0] for t, _ in arms)
+    t1 = min(t[-1] for t, _ in arms)
+    if window_utime is not None:
+        t0, t1 = max(t0, int(window_utime[0])), min(t1, int(window_utime[1]))
+    if t1 < t0:
+        raise ValueError(f"{log.path}: the arms' valid statuses do not overlap that window")
+    grid = t0 + np.arange(0, t1 - t0 + 1, 1e6 / hz).astype(np.int64)
+
+    def newest(t: np.ndarray, values: np.ndarray) -> np.ndarray:
+        return values[np.clip(np.searchsorted(t, grid, side="right") - 1, 0, len(t) - 1)]
+
+    joints = np.concatenate([newest(t, q) for t, q in arms], axis=1)
+    sep = np.zeros((len(grid), 2))
+    for a, ch in enumerate(chans):
+        s = log.stream(ch.wsg_status)
+        if s.messages:
+            mm = np.asarray([m.actual_position_mm for m in s.messages], dtype=float)
+            sep[:, a] = newest(np.asarray(s.t_log, dtype=np.int64), mm)
+    return {"t": (grid - t0) * 1e-6, "joints": joints, "separation_mm": sep}

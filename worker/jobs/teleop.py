@@ -59,19 +59,23 @@ def start_viser(port_range: tuple[int, int]):  # noqa: ANN201
 def save_teleop_episode(
     ctx: JobContext,
     name: str,
-    episode,
-    thumbnail,
-    world: WorldConfig,  # noqa: ANN001
+    episode,  # noqa: ANN001
+    thumbnail,  # noqa: ANN001
+    world: WorldConfig,
+    hardware: dict | None = None,
 ) -> tuple[int, int]:
     """Append `episode`, recorded in `world`, to the teleop dataset `name` (created if
-    missing; an existing one must hold the same world); (dataset id, index)."""
+    missing; an existing one must hold the same world); (dataset id, index). hardware: the
+    cell it was recorded on (connection settings, session job): the dataset is then marked
+    hardware (its params and its store's attrs), and sim and hardware episodes never mix."""
     from worker.jobs.datasets import _open_store, commit_episode, finalize_stats
 
+    marks = {"hardware": hardware} if hardware else {}
     with session_scope(ctx.sessions) as s:
         ds = s.scalar(select(Dataset).where(Dataset.name == name))
         if ds is None:
             ds = Dataset(
-                name=name, kind="teleop", job_id=ctx.job_id or None, params={},
+                name=name, kind="teleop", job_id=ctx.job_id or None, params=marks,
                 world=world.model_dump(mode="json"),
             )  # fmt: skip
             s.add(ds)
@@ -79,10 +83,13 @@ def save_teleop_episode(
             ds.store_path = str(Path("datasets") / f"teleop_{ds.id:06d}" / "store.zarr")
         elif ds.kind != "teleop":
             raise ValueError(f"dataset {name!r} is a {ds.kind} dataset, not teleop")
+        elif bool((ds.params or {}).get("hardware")) != bool(hardware):
+            where = "the real arms" if hardware else "the simulation"
+            raise ValueError(f"dataset {name!r} was not recorded on {where}; pick another name")
         elif ds.world and WorldConfig.model_validate(ds.world) != world:
             raise ValueError(f"dataset {name!r} was recorded in another world: {ds.world}")
         ds_id, path = ds.id, ctx.data_dir / ds.store_path
-    store = _open_store(path, {"kind": "teleop"})
+    store = _open_store(path, {"kind": "teleop", **({"hardware": True} if hardware else {})})
     idx = commit_episode(ctx, ds_id, store, episode.data, episode.stream, episode.attrs, thumbnail)
     finalize_stats(ctx, ds_id, store, {})
     return ds_id, idx
@@ -236,11 +243,34 @@ def load_trial(ctx: JobContext, trial_id: int) -> tuple[dict, dict, str]:
     return trial_replay_data(arrays), {"outcome": {"outcome": meta.get("outcome")}}, title
 
 
+def load_session_log(ctx: JobContext, job_id: int, hz: float = 50.0) -> tuple[dict, dict, str]:
+    """(replay data, attrs, title) of a hardware session's LCM log: the measured joints and
+    finger separations, decoded with the generated Drake types, at `hz`."""
+    from control.models import Job
+    from worker.hardware import session_log
+    from worker.teleop.replay import session_replay_data
+
+    with session_scope(ctx.sessions) as s:
+        job = s.get(Job, job_id)
+        if job is None or job.kind != "hardware_session":
+            raise LookupError(f"job {job_id} is not a hardware session")
+        suffixes = (job.params.get("suffix_left", "_LEFT"), job.params.get("suffix_right",
+                                                                            "_RIGHT"))  # fmt: skip
+    path = ctx.data_dir / session_log.log_name(job_id)
+    if not path.exists():
+        raise LookupError(f"hardware session {job_id} has no LCM log ({path.name})")
+    traj = session_log.measured_trajectory(session_log.read(path, suffixes), suffixes, hz)
+    title = f"hardware session #{job_id} · LCM log, measured joints"
+    return session_replay_data(traj), {"policy_hz": hz}, title
+
+
 def run_teleop_replay(ctx: JobContext, params: TeleopReplayParams) -> dict[str, Any]:
     from worker.teleop.replay import EpisodeReplay
 
     if params.trial_id is not None:
         data, attrs, title = load_trial(ctx, params.trial_id)
+    elif params.session_job_id is not None:
+        data, attrs, title = load_session_log(ctx, params.session_job_id)
     else:
         data, attrs, title = load_episode(ctx, params.episode_id)
     server, url = start_viser(ctx.settings.teleop_port_range)
@@ -267,7 +297,7 @@ def run_teleop_replay(ctx: JobContext, params: TeleopReplayParams) -> dict[str, 
         if stopper.error is not None:
             raise stopper.error
         return {"url": url, "stopped": stopper.reason, "episode_id": params.episode_id,
-                "trial_id": params.trial_id}  # fmt: skip
+                "trial_id": params.trial_id, "session_job_id": params.session_job_id}  # fmt: skip
     finally:
         server.stop()
         if replay is not None:

@@ -1,5 +1,13 @@
 """Live teleoperation: the control API that the GUI handlers call, and the real-time thread.
 
+The session drives any episode `Robot`: the simulated arms (`SimRobot`, built from an env) or
+the real ones (`LcmRobot` / `IsolatedLcmRobot`), through the same loop, lock and recorder. On
+the real arms a dead-man enable gates the commands (`SessionConfig.deadman_s`): the browser
+refreshes it while the operator holds a button, and `deadman_s` after the last refresh the
+loop stops commanding (the robot holds its last command) until the next refresh. A robot
+error of the kinds given in `halt_on` (the connector's e-stop) halts the session: nothing is
+commanded any more, the status says why, and the GUI stays up.
+
 The operator's intent (a target pose X_WG and an elbow angle psi per arm, grippers, the lock
 and its control arm) is written by `set_*` from any thread into a `LiveSource`. Each control
 tick (`step`, 100 Hz) is one tick of the episode loop (worker.episode): rate-limited references
@@ -30,7 +38,7 @@ from worker.episode.commander import Commander
 from worker.episode.live import LiveSource, OperatorIntent, RateLimits
 from worker.episode.loop import EpisodeLoop
 from worker.episode.recorder import Recorder
-from worker.episode.robot import SimRobot
+from worker.episode.robot import Robot, SimRobot
 from worker.robot import fastse3
 from worker.robot.geometry import quat_xyzw_yaw
 from worker.robot.kinematics import fk_world
@@ -48,6 +56,9 @@ class SessionConfig:
     w_max: float = 2.0  # rad/s
     psi_rate: float = 1.0  # rad/s: how fast the commanded elbow angle follows the slider
     record_images: bool = False  # state-mode episodes; images can be re-rendered from states
+    # Dead-man enable: commands only within this many s of the operator's last refresh
+    # (None: no enable needed, the simulation's default; the real arms use 0.5 s).
+    deadman_s: float | None = None
 
 
 @dataclass(frozen=True)
@@ -60,7 +71,9 @@ class SessionStatus:
     lock_error: tuple[float, float]  # commanded relative pose vs the latch (m, rad)
     recording: bool
     samples: int
-    sim_time: float
+    sim_time: float  # the robot's clock (commanded time on the real arms)
+    enabled: bool = True  # the dead-man enable is held (always True without one)
+    halted: str = ""  # why the session stopped commanding for good (e-stop), or ""
 
     def line(self) -> str:
         lock = f"locked ({ARM_NAMES[self.control_arm]} controls)" if self.locked else "unlocked"
@@ -80,26 +93,53 @@ class LoopStats:
 
 
 def teleop_attrs(rec: Recorder) -> dict:
-    """A teleop recording's own episode attributes (the recorder adds the rest)."""
-    box = rec.first_observation()[OBS_BOX_POSE]
+    """A teleop recording's own episode attributes (the recorder adds the rest); the box start
+    is None where nothing observes the box (the real arms without a pose estimate)."""
+    box = rec.first_observation().get(OBS_BOX_POSE)
+    start = None
+    if box is not None:
+        start = {"x": float(box[0]), "y": float(box[1]), "theta": quat_xyzw_yaw(box[3:])}
     return {
         "seed": None,
         "distribution": "teleop",
-        "box_start": {"x": float(box[0]), "y": float(box[1]), "theta": quat_xyzw_yaw(box[3:])},
+        "box_start": start,
         "pushed": False,
         "source": "teleop",
     }
 
 
 class TeleopSession:
-    """One operator, one env. The public methods are the GUI's control API."""
+    """One operator, one robot. The public methods are the GUI's control API.
 
-    def __init__(self, env: BimanualBoxEnv, config: SessionConfig | None = None) -> None:
-        self.env = env
+    robot: an env (the simulated arms, wrapped in a `SimRobot`) or any `Robot`; box resets need
+    the simulation. halt_on: robot exceptions that halt the session instead of ending the loop.
+    mark: called on the loop thread when a recording starts and stops; what it returns goes
+    into the episode's attrs as `marks` (the real arms: the LCM utime window of the episode).
+    clock: the dead-man's clock (monotonic s; tests pass their own).
+    """
+
+    def __init__(
+        self,
+        robot: BimanualBoxEnv | Robot,
+        config: SessionConfig | None = None,
+        halt_on: tuple[type[BaseException], ...] = (),
+        mark: Callable[[], dict] | None = None,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
+        if isinstance(robot, BimanualBoxEnv):
+            robot = SimRobot(robot)
+        self.robot = robot
+        self.env: BimanualBoxEnv | None = robot.env if isinstance(robot, SimRobot) else None
         self.config = cfg = config or SessionConfig()
         self.dt = 1.0 / cfg.teleop_hz
-        self.robot = SimRobot(env)
-        self.commander = Commander(env.command[:14], self.dt)
+        self.halt_on = halt_on
+        self.mark = mark
+        self.clock = clock
+        self._marks: dict[str, dict] = {}
+        self._enabled_until = -math.inf
+        self.halted = ""
+        self.holds = 0  # ticks not commanded because the dead-man enable had lapsed
+        self.commander = Commander(robot.command[:14], self.dt)
         self.source = LiveSource(self.commander.q, self.dt,
                                  RateLimits(cfg.v_max, cfg.w_max, cfg.psi_rate))  # fmt: skip
         self.loop = EpisodeLoop(self.robot, self.commander, self.dt)
@@ -116,6 +156,26 @@ class TeleopSession:
     # ------------------------------------------------------------------ control API
     def _touch(self) -> None:
         self.last_input = time.monotonic()
+
+    def enable(self) -> None:
+        """The dead-man refresh: commands flow for `deadman_s` from now."""
+        if self.config.deadman_s is not None:
+            self._enabled_until = self.clock() + self.config.deadman_s
+        self._touch()
+
+    def release(self) -> None:
+        """Let go of the dead-man enable at once."""
+        self._enabled_until = -math.inf
+
+    @property
+    def enabled(self) -> bool:
+        """Commands may be sent now (always without a dead-man)."""
+        return self.config.deadman_s is None or self.clock() < self._enabled_until
+
+    def halt(self, reason: str) -> None:
+        """Stop commanding for the rest of the session (the robot's e-stop)."""
+        if not self.halted:
+            self.halted = reason
 
     def set_target(self, arm: int, X_WG: np.ndarray) -> bool:
         """Gripper target of `arm` (4x4 in W). Ignored (False) for the subordinate while locked."""
@@ -144,6 +204,8 @@ class TeleopSession:
         self._touch()
 
         def do() -> BoxPose2D:
+            if self.env is None:
+                raise RuntimeError("the real box is placed by hand")
             if self.loop.recorder is not None:
                 raise RuntimeError("stop or discard the recording before resetting the box")
             self.env.reset(seed=seed, distribution=distribution, box=box, q14=self.q)
@@ -157,9 +219,12 @@ class TeleopSession:
 
         def do() -> None:
             cfg = self.config
+            if self.halted:
+                raise RuntimeError(f"the session is halted ({self.halted})")
             self.loop.start_recording(
                 Recorder(self.robot, cfg.policy_hz, cfg.teleop_hz, cfg.record_images)
             )
+            self._marks = {"start": self.mark()} if self.mark else {}
 
         self._call(do)
 
@@ -171,7 +236,10 @@ class TeleopSession:
             rec = self.loop.stop_recording()
             if not rec.n_ticks:
                 raise ValueError("nothing recorded")
-            return rec.episode(teleop_attrs(rec))
+            attrs = teleop_attrs(rec)
+            if self.mark:
+                attrs["marks"] = {**self._marks, "stop": self.mark()}
+            return rec.episode(attrs)
 
         return self._call(do)
 
@@ -186,13 +254,20 @@ class TeleopSession:
     def status(self) -> SessionStatus:
         src, lock, rec = self.source, self.commander.lock, self.loop.recorder
         held = [h for h in src.held if h]
+        enabled = self.enabled
+        text = held[0] if held else " · ".join(filter(None, ("ok", src.notice)))
+        if self.halted:
+            text = f"halted: {self.halted}"
+        elif not enabled:
+            text = "hold: dead-man enable released"
         return SessionStatus(
-            ok=not held, text=held[0] if held else " · ".join(filter(None, ("ok", src.notice))),
+            ok=not held and enabled and not self.halted, text=text,
             arms=(src.held[0] or "ok", src.held[1] or "ok"),
             locked=lock is not None,
             control_arm=lock.control_arm if lock else src.intent().control_arm,
             lock_error=src.lock_error, recording=rec is not None,
-            samples=rec.n_samples if rec else 0, sim_time=self.env.time,
+            samples=rec.n_samples if rec else 0, sim_time=self.robot.time,
+            enabled=enabled, halted=self.halted,
         )  # fmt: skip
 
     def commanded_pose(self, arm: int) -> np.ndarray:
@@ -233,10 +308,22 @@ class TeleopSession:
                 fut.set_exception(err)
 
     # ------------------------------------------------------------------ one tick
-    def step(self) -> None:
-        """One control tick: queued calls, then one tick of the episode loop."""
+    def step(self) -> bool:
+        """One control tick: queued calls, then one tick of the episode loop, unless the session
+        is halted or the dead-man enable has lapsed (then nothing is commanded and the robot
+        holds its last command). True when a command was sent."""
         self._drain()
-        self.loop.tick(self.source)
+        if self.halted:
+            return False
+        if not self.enabled:
+            self.holds += 1
+            return False
+        try:
+            self.loop.tick(self.source)
+        except self.halt_on as err:
+            self.halt(str(err) or type(err).__name__)
+            return False
+        return True
 
     # ------------------------------------------------------------------ real-time loop
     def run(self, should_stop: Callable[[], bool], hooks: list[Callable[[], None]] = ()) -> None:

@@ -7,6 +7,12 @@ control arm, status line (ok / held: reason), relative-transform error readout, 
 discard, and the four camera images. While locked the subordinate's gizmo follows its
 commanded pose and its drag handles are disabled; its elbow slider still works.
 
+On the real arms (a session with a dead-man, `SessionConfig.deadman_s`) there is no box reset
+(the box is placed by hand) and an "Enable" button that must be held: viser's client repeats a
+hold message at `DEADMAN_HZ` while it is pressed, each refreshes the session's enable, and the
+session holds once `deadman_s` passes without one (button released, tab closed, network lost).
+An E-STOP button calls `estop` (the job's: e-stop the connector).
+
 GUI callbacks run in viser's thread pool and only call the session's API; `refresh()` (called
 from the job's UI thread a few times a second) pushes the session state back to the widgets.
 """
@@ -25,6 +31,7 @@ from worker.sim.scene import BoxPose2D
 from worker.teleop.session import TeleopSession
 
 OK_RGB, HELD_RGB, FOLLOW_RGB = (40, 200, 80), (230, 40, 40), (150, 150, 150)
+DEADMAN_HZ = 10.0  # hold messages per second while the enable button is pressed
 SaveFn = Callable[[Episode, str], str]  # (episode, dataset name) -> message
 
 
@@ -59,9 +66,20 @@ class TeleopUI:
         save: SaveFn,
         dataset_name: str = "teleop",
         camera_names: tuple[str, ...] = (),
+        estop: Callable[[], None] | None = None,
     ) -> None:
         self.server, self.session, self.save = server, session, save
         gui, scene = server.gui, server.scene
+        self.deadman = self.estop = None
+        if session.config.deadman_s is not None or estop is not None:
+            with gui.add_folder("Enable"):
+                if session.config.deadman_s is not None:
+                    self.deadman = gui.add_button("Hold to move (dead-man)", color="green")
+                    self.deadman.on_hold(lambda _: session.enable(), callback_hz=DEADMAN_HZ)
+                    self.enable_md = gui.add_markdown("**released**: the arms hold")
+                if estop is not None:
+                    self.estop = gui.add_button("E-STOP", color="red")
+                    self.estop.on_click(lambda _: estop())
         self.gizmos, self.markers, self.sliders, self.grips = [], [], [], []
         for a, name in enumerate(ARM_NAMES):
             X = session.intent_pose(a)
@@ -88,10 +106,12 @@ class TeleopUI:
                 gr.on_update(self._on_grip(a))
                 self.sliders.append(sl)
                 self.grips.append(gr)
-        with gui.add_folder("Box"):
-            self.dist = gui.add_dropdown("Distribution", ("train", "eval"), initial_value="train")
-            self.box_text = gui.add_text("Typed pose (x, y, deg)", "")
-            gui.add_button("Reset box").on_click(lambda _: self._reset_box())
+        if session.env is not None:  # the real box is placed by hand
+            with gui.add_folder("Box"):
+                self.dist = gui.add_dropdown("Distribution", ("train", "eval"),
+                                             initial_value="train")  # fmt: skip
+                self.box_text = gui.add_text("Typed pose (x, y, deg)", "")
+                gui.add_button("Reset box").on_click(lambda _: self._reset_box())
         with gui.add_folder("Record"):
             self.dataset = gui.add_text("Dataset", dataset_name)
             gui.add_button("Start recording").on_click(lambda _: self._record("start"))
@@ -168,6 +188,10 @@ class TeleopUI:
         s = self.session
         st = s.status()
         self.status.content = f"**status:** {st.text} · {'locked' if st.locked else 'unlocked'}"
+        if self.deadman is not None:
+            self.enable_md.content = (
+                "**enabled**" if st.enabled else "**released**: the arms hold"
+            ) if not st.halted else f"**halted:** {st.halted}"  # fmt: skip
         self.error.content = (f"relative transform error: {st.lock_error[0] * 1e3:.6f} mm, "
                               f"{math.degrees(st.lock_error[1]):.6f} deg")  # fmt: skip
         if self.lock.value and not s.lock_requested:  # the session refused the lock

@@ -1,12 +1,23 @@
-// Hardware page: start the worker's hardware_session job, show the connector's live state
-// (devices, rates, watchdog, e-stop), and the e-stop button (POST .../estop).
+// Hardware page: start the worker's hardware_session job (hold, teleop or rollout), show the
+// connector's live state (devices, rates, watchdog, e-stop), the teleop view, links to the
+// session's log replay and its evaluation run, and the e-stop button (POST .../estop).
 "use strict";
 
 document.addEventListener("DOMContentLoaded", () => {
   const startBtn = document.getElementById("hw-start");
   const estopBtn = document.getElementById("hw-estop");
   const rows = document.querySelector("#hw-devices tbody");
+  const frame = document.getElementById("hw-frame");
+  const mode = document.getElementById("hw-mode");
   let current = null;
+  let last = null;  // the newest session seen: its log stays replayable after it ends
+
+  const showMode = () => {
+    for (const el of document.querySelectorAll(".hw-teleop")) el.hidden = mode.value !== "teleop";
+    for (const el of document.querySelectorAll(".hw-rollout")) el.hidden = mode.value !== "rollout";
+  };
+  mode.addEventListener("change", showMode);
+  showMode();
 
   const fmt = (x, digits = 1) => (x === null || x === undefined ? "—" : Number(x).toFixed(digits));
 
@@ -29,6 +40,16 @@ document.addEventListener("DOMContentLoaded", () => {
     document.getElementById("hw-job").textContent = s ? `#${s.job.id} (${s.job.state})` : "none";
     document.getElementById("hw-status").textContent = live ? live.status : (s ? s.job.state : "—");
     document.getElementById("hw-log").textContent = s ? s.log : "—";
+    if (s) last = s.job.id;
+    const replay = document.getElementById("hw-replay");
+    replay.hidden = last === null;
+    if (last !== null) replay.href = `/replay/sessions/${last}`;
+    const runLink = document.getElementById("hw-run");
+    runLink.hidden = !(live && live.run_id);
+    if (live && live.run_id) runLink.href = `/evaluation/${live.run_id}`;
+    const url = live && live.url;
+    document.getElementById("hw-view").hidden = !url;
+    if (url) embedViser(frame, url); else unembedViser(frame);
     startBtn.disabled = !!s;
     estopBtn.disabled = !s;
     showDevices(live);
@@ -38,11 +59,23 @@ document.addEventListener("DOMContentLoaded", () => {
   document.getElementById("hw-form").addEventListener("submit", async (ev) => {
     ev.preventDefault();
     const simulated = document.getElementById("hw-sim").checked;
-    const job = await launchJob("hardware_session", {
-      lcm_url: simulated ? "" : field("hw-url").trim(), suffix_left: field("hw-left"),
-      suffix_right: field("hw-right"), simulated, world: field("hw-world"),
-      status_timeout_ms: numberField("hw-timeout"), velocity_scale: numberField("hw-vscale"),
-    });
+    const params = {
+      mode: mode.value, lcm_url: simulated ? "" : field("hw-url").trim(),
+      suffix_left: field("hw-left"), suffix_right: field("hw-right"), simulated,
+      world: field("hw-world"), status_timeout_ms: numberField("hw-timeout"),
+      velocity_scale: numberField("hw-vscale"),
+    };
+    if (mode.value === "teleop") {
+      Object.assign(params, { dataset_name: field("hw-dataset"), deadman_ms: numberField("hw-deadman") });
+    } else if (mode.value === "rollout") {
+      const policy = optionalNumber("hw-policy");
+      Object.assign(params, {
+        policy_id: policy, baseline: policy === undefined ? "scripted" : undefined,
+        n_trials: numberField("hw-trials"), seed: numberField("hw-seed"),
+        trial_time_s: numberField("hw-trial-time"), trial_pause_s: numberField("hw-pause"),
+      });
+    }
+    const job = await launchJob("hardware_session", params);
     if (job) await refresh();
   });
 

@@ -1,12 +1,31 @@
-// Replay page: open (or reuse) the worker's replay job of this episode or trial, follow it,
-// embed its viser view, close it.
+// Replay page: open (or reuse) the worker's replay job of this episode, trial or hardware
+// session log, follow it, embed its viser view, close it. On a hardware trial: the hand label
+// form (POST /api/evals/{run}/trials/{i}/label).
 "use strict";
 
 document.addEventListener("DOMContentLoaded", async () => {
   const frame = document.getElementById("replay-frame");
   const stopBtn = document.getElementById("replay-stop");
-  const { episodeId, trialId } = pageData();
-  const target = episodeId ? { episode_id: Number(episodeId) } : { trial_id: Number(trialId) };
+  const { episodeId, trialId, sessionJobId, runId, trialIndex } = pageData();
+  const target = episodeId ? { episode_id: Number(episodeId) }
+    : trialId ? { trial_id: Number(trialId) } : { session_job_id: Number(sessionJobId) };
+
+  const form = document.getElementById("label-form");
+  if (form) {
+    form.addEventListener("submit", async (ev) => {
+      ev.preventDefault();
+      const out = document.getElementById("label-result");
+      try {
+        const r = await api("POST", `/api/evals/${runId}/trials/${trialIndex}/label`, {
+          outcome: field("label-outcome"), note: field("label-note"),
+        });
+        document.getElementById("trial-outcome").textContent = r.outcome;
+        const h = r.hardware;
+        const rate = h.binary_success.rate === null ? "—" : `${(100 * h.binary_success.rate).toFixed(0)}%`;
+        out.textContent = `Saved ${r.outcome}. Run: ${h.n_labelled} of ${h.n_trials} labelled, binary success ${rate}.`;
+      } catch (err) { out.textContent = `Not saved: ${err.message}`; }
+    });
+  }
 
   function show(s) {
     document.getElementById("replay-job").textContent = `#${s.job.id} (${s.job.state})`;
