@@ -28,6 +28,15 @@ class GripperWorld(_Frozen):
     finger_force_n: float = Field(default=9.0, ge=5.0, le=50.0, description="per finger, N")
     finger_velocity: float = Field(default=0.1, gt=0.0, le=1.0, description="m/s")
     pad_friction: float = Field(default=1.0, gt=0.0, le=5.0, description="times the box's")
+    # Grasp-model candidates (docs/WORLD.md); None keeps today's rigid model bit-identical.
+    mount_stiffness: float | None = Field(
+        default=None, ge=10.0, le=1e5, description="N/m, wrist spring along the box axis"
+    )
+    mount_damping: float = Field(default=30.0, ge=0.0, le=1e4, description="N s/m")
+    pad_stiffness: float | None = Field(
+        default=None, ge=100.0, le=1e8, description="N/m, soft finger-pad contacts"
+    )
+    pad_damping: float = Field(default=100.0, ge=0.0, le=1e6, description="N s/m (soft pads)")
 
 
 class PhysicsWorld(_Frozen):
@@ -95,9 +104,12 @@ WORLDS: dict[str, WorldConfig] = {
     "tight-9N": WorldConfig(name="tight-9N"),
     # 16 N per finger: the study's perturbed demonstrations survive; offsets rarely drop it.
     "firm-16N": WorldConfig(name="firm-16N", gripper=GripperWorld(finger_force_n=16.0)),
+    # 9 N fingers on wrists that give along the box axis (300 N/m each, docs/WORLD.md): the
+    # springs turn a stretch into tension k/2 d, so failures grow with the offset (issue 14).
+    "compliant-9N": WorldConfig(name="compliant-9N", gripper=GripperWorld(mount_stiffness=300.0)),
 }
 DEFAULT_WORLD = "tight-9N"
-WorldName = Literal["tight-9N", "firm-16N"]
+WorldName = Literal["tight-9N", "firm-16N", "compliant-9N"]
 
 
 def _same_physics(a: WorldConfig, b: WorldConfig) -> bool:

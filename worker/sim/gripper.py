@@ -49,6 +49,18 @@ class GripperSpec:
     finger_force: float = 9.0  # N, max force of each finger's drive
     finger_velocity: float = 0.1  # m/s, finger speed limit
     pad_friction: float = 1.0  # combined with the box's (product): 1.0 x 0.6
+    # Grasp-model candidates (docs/WORLD.md). None: today's rigid mount / rigid pad contacts.
+    mount_stiffness: float | None = None  # N/m, spring of a palm slide along G x (box axis)
+    mount_damping: float = 30.0  # N s/m of that slide
+    pad_stiffness: float | None = None  # N/m, PyBullet contactStiffness of the finger pads
+    pad_damping: float = 100.0  # N s/m, contactDamping (used only with pad_stiffness)
+
+    @property
+    def compliant_mount(self) -> bool:
+        return self.mount_stiffness is not None
+
+
+MOUNT_TRAVEL = 0.04  # m each way: the compliant palm slide's limit along G x
 
 
 def _box_inertia(m: float, sx: float, sy: float, sz: float) -> str:
@@ -70,7 +82,16 @@ def _link(name: str, size: tuple[float, float, float], xyz: tuple, mass: float, 
   </link>"""
 
 
-def gripper_urdf_fragment() -> str:
+def _mount_joint(compliant: bool) -> str:
+    """The palm's joint on link_7: fixed (rigid), or a slide along G x (the box axis while
+    grasped) whose spring-damper `Scene.step` applies; the joint index (7) is the same."""
+    if not compliant:
+        return '<joint name="gripper_mount" type="fixed">'
+    lim = f'<limit lower="{-MOUNT_TRAVEL}" upper="{MOUNT_TRAVEL}" effort="1000" velocity="1"/>'
+    return f'<joint name="gripper_mount" type="prismatic"><axis xyz="1 0 0"/>{lim}'
+
+
+def gripper_urdf_fragment(compliant_mount: bool = False) -> str:
     """Links and joints of the gripper, to be inserted before ``</robot>``."""
     px, py, pz = PALM_SIZE
     fx, fy, fz = FINGER_SIZE
@@ -81,7 +102,7 @@ def gripper_urdf_fragment() -> str:
     fb = _link("gripper_finger_b", FINGER_SIZE, (0, fy / 2, fz / 2), FINGER_MASS, "0.8 0.8 0.8 1")
     lim = f'<limit lower="0" upper="{FINGER_TRAVEL}" effort="40" velocity="0.2"/>'
     joints = f"""
-  <joint name="gripper_mount" type="fixed">
+  {_mount_joint(compliant_mount)}
     <parent link="lbr_iiwa_link_7"/><child link="gripper_palm"/>
     <origin xyz="0 0 {FLANGE_OFFSET}"/>
   </joint>
@@ -130,8 +151,9 @@ def _with_primitive_visuals(text: str) -> str:
     return re.sub(r'<link name="lbr_iiwa_link_(\d)">(.*?)</link>', repl, text, flags=re.S)
 
 
-def arm_with_gripper_urdf_text(visual: str = "mesh") -> str:
-    """visual: "mesh" (the iiwa's meshes) or "primitive" (cylinders, fast to render)."""
+def arm_with_gripper_urdf_text(visual: str = "mesh", compliant_mount: bool = False) -> str:
+    """visual: "mesh" (the iiwa's meshes) or "primitive" (cylinders, fast to render);
+    compliant_mount: the palm on a slide (`_mount_joint`) instead of fixed."""
     src = iiwa_urdf_path()
     text = src.read_text()
     mesh_dir = src.parent
@@ -144,12 +166,14 @@ def arm_with_gripper_urdf_text(visual: str = "mesh") -> str:
         raise ValueError(f"visual must be 'mesh' or 'primitive', got {visual!r}")
     # The placeholder base has zero mass; it is loaded with a fixed base anyway.
     idx = text.rindex("</robot>")
-    return text[:idx] + gripper_urdf_fragment() + "\n</robot>\n"
+    return text[:idx] + gripper_urdf_fragment(compliant_mount) + "\n</robot>\n"
 
 
-def arm_with_gripper_urdf(cache_dir: Path | None = None, visual: str = "mesh") -> Path:
+def arm_with_gripper_urdf(
+    cache_dir: Path | None = None, visual: str = "mesh", compliant_mount: bool = False
+) -> Path:
     """Write (once per content) and return the path of the combined URDF."""
-    text = arm_with_gripper_urdf_text(visual)
+    text = arm_with_gripper_urdf_text(visual, compliant_mount)
     digest = hashlib.sha1(text.encode()).hexdigest()[:12]
     root = cache_dir or Path(tempfile.gettempdir()) / "constraint_lab_urdf"
     root.mkdir(parents=True, exist_ok=True)

@@ -71,7 +71,11 @@ class Scene:
         self.config = config or SceneConfig()
         mode = p.GUI if self.config.gui else p.DIRECT
         self.client = bc.BulletClient(connection_mode=mode)
-        self._urdf = str(gripper.arm_with_gripper_urdf(visual=self.config.visual))
+        self._urdf = str(
+            gripper.arm_with_gripper_urdf(
+                visual=self.config.visual, compliant_mount=self.config.gripper.compliant_mount
+            )
+        )
         self.build()
 
     def build(self) -> None:
@@ -177,6 +181,12 @@ class Scene:
         spec = self.config.gripper
         for link in FINGER_JOINTS:
             c.changeDynamics(arm, link, lateralFriction=spec.pad_friction)
+            if spec.pad_stiffness is not None:  # soft pads: penalty contact k, c
+                c.changeDynamics(
+                    arm, link, contactStiffness=spec.pad_stiffness, contactDamping=spec.pad_damping
+                )
+        if spec.compliant_mount:  # free the slide; `step` applies its spring-damper
+            c.setJointMotorControl2(arm, gripper.PALM_LINK, p.VELOCITY_CONTROL, force=0.0)
         # Gear: finger_b follows finger_a (both joint values are the opening per side).
         gear = c.createConstraint(
             arm, FINGER_JOINTS[0], arm, FINGER_JOINTS[1], p.JOINT_GEAR, (0, 1, 0), (0, 0, 0),
@@ -200,6 +210,8 @@ class Scene:
                 c.resetJointState(arm, j, q14[7 * a + j], 0.0)
             for j in FINGER_JOINTS:
                 c.resetJointState(arm, j, d0, 0.0)
+            if self.config.gripper.compliant_mount:
+                c.resetJointState(arm, gripper.PALM_LINK, 0.0, 0.0)
         self._finger_target = [None, None]
         self.set_targets(q14, np.zeros(2) if grip_open else np.ones(2))
         self.sim_time = 0.0
@@ -227,8 +239,28 @@ class Scene:
                 )  # fmt: skip
 
     def step(self) -> None:
+        spec = self.config.gripper
+        if spec.mount_stiffness is not None:
+            self._mount_spring(spec.mount_stiffness, spec.mount_damping)
         self.client.stepSimulation()
         self.sim_time += self.dt
+
+    def _mount_spring(self, k: float, damping: float) -> None:
+        """Explicit spring-damper on each palm slide: f = -k x - c v (stable for k / m_palm
+        well below (2 / dt)^2, i.e. k << 2e5 N/m at 240 Hz)."""
+        c = self.client
+        for arm in self.arms:
+            x, v = c.getJointState(arm, gripper.PALM_LINK)[:2]
+            c.setJointMotorControl2(
+                arm, gripper.PALM_LINK, p.TORQUE_CONTROL, force=-k * x - damping * v
+            )
+
+    def mount_deflection(self) -> np.ndarray:
+        """(2,) palm slide of each arm along G x (m; zeros with a rigid mount)."""
+        if not self.config.gripper.compliant_mount:
+            return np.zeros(2)
+        c = self.client
+        return np.asarray([c.getJointState(arm, gripper.PALM_LINK)[0] for arm in self.arms])
 
     # -- measurements -------------------------------------------------------------------------
     def joints(self) -> np.ndarray:

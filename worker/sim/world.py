@@ -21,6 +21,10 @@ def env_config(world: WorldConfig, images: bool = True) -> EnvConfig:
             finger_force=g.finger_force_n,
             finger_velocity=g.finger_velocity,
             pad_friction=g.pad_friction,
+            mount_stiffness=g.mount_stiffness,
+            mount_damping=g.mount_damping,
+            pad_stiffness=g.pad_stiffness,
+            pad_damping=g.pad_damping,
         ),
         visual=ph.visual,
     )
