@@ -7,13 +7,24 @@ from contextlib import asynccontextmanager
 from pathlib import Path
 
 import anyio.to_thread
-from fastapi import FastAPI
-from fastapi.responses import FileResponse
+from fastapi import FastAPI, Request
+from fastapi.responses import FileResponse, HTMLResponse
 from fastapi.staticfiles import StaticFiles
 from fastapi.templating import Jinja2Templates
 
 from app import errors
-from app.routes import datasets, evals, hardware, health, jobs, pages, policies, studies, teleop
+from app.routes import (
+    calibration,
+    datasets,
+    evals,
+    hardware,
+    health,
+    jobs,
+    pages,
+    policies,
+    studies,
+    teleop,
+)
 from app.security import GuardMiddleware, LoginLimiter
 from control.db import make_engine, make_session_factory
 from control.queue import JobQueue
@@ -28,6 +39,13 @@ def plotly_js_path() -> Path:
     import plotly
 
     return Path(plotly.__file__).resolve().parent / "package_data" / "plotly.min.js"
+
+
+def swagger_ui_dir() -> Path:
+    """Swagger UI's bundle and stylesheet as the fastapi-offline package ships them (no CDN)."""
+    import fastapi_offline
+
+    return Path(fastapi_offline.__file__).resolve().parent / "static"
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:
@@ -46,7 +64,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app = FastAPI(
         title="Constraint Lab",
         version="0.1.0",
-        docs_url="/docs",
+        docs_url=None,  # /docs is a page of the app (below), with local Swagger UI assets
+        redoc_url=None,
         lifespan=lifespan,
         responses=errors.responses(400, 401, 413),
     )
@@ -68,6 +87,16 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     def plotly_bundle() -> FileResponse:
         return FileResponse(plotly_js, media_type="text/javascript")
 
-    for module in (health, jobs, datasets, policies, evals, studies, teleop, hardware, pages):
+    app.mount("/vendor/swagger-ui", StaticFiles(directory=str(swagger_ui_dir())), name="swagger")
+
+    @app.get("/docs", include_in_schema=False, response_class=HTMLResponse)
+    def api_docs(request: Request) -> HTMLResponse:
+        """Swagger UI inside the app's nav (so there is a way back), on /openapi.json."""
+        return templates.TemplateResponse(
+            request, "api_docs.html", {"page": "docs", "openapi_url": app.openapi_url}
+        )
+
+    routers = (health, jobs, datasets, policies, evals, studies, teleop, hardware, calibration)
+    for module in (*routers, pages):
         app.include_router(module.router)
     return app

@@ -1,4 +1,5 @@
-"""Statistics across evaluation runs (one run per policy), computed once in Python.
+"""Statistics across evaluation runs (one run per policy), computed once in Python, and the
+name pages give a run.
 
 The comparison page shows each policy's curvature coefficients and, under them, the study's
 summary line ("Pearson -0.098 ± 0.033, range -0.165 to -0.036"). The numbers come from here so
@@ -40,18 +41,48 @@ def spread(values: Sequence[float | None]) -> dict[str, Any]:
 
 
 def _coefficient(analysis: Mapping, err: str, coef: str) -> float | None:
-    return (analysis["correlation"][err].get(coef) or {}).get("statistic")
+    block = (analysis.get("correlation") or {}).get(err) or {}
+    return (block.get(coef) or {}).get("statistic")
+
+
+def _js(analysis: Mapping, stat: str) -> float | None:
+    return ((analysis.get("divergence") or {}).get(stat) or {}).get("js")
 
 
 def summarize_across_policies(results: Sequence[Mapping]) -> dict[str, Any]:
     """`spread` across policies of each headline number, keyed `pos_err.pearson`, `js.K_max`…
 
-    results: one `analyze_rollouts` output per policy.
+    results: one `analyze_rollouts` output per policy. `n_policies` counts the policies with
+    at least one of these numbers (an analysis without comparable groups or held knots has
+    none and is not counted); each entry's `n` says how many gave that number.
     """
-    out: dict[str, Any] = {"n_policies": len(results)}
+    out: dict[str, Any] = {}
+    known = [False] * len(results)
     for err in ERROR_KEYS:
         for coef in COEFFICIENTS:
-            out[f"{err}.{coef}"] = spread([_coefficient(r, err, coef) for r in results])
+            vals = [_coefficient(r, err, coef) for r in results]
+            known = [k or v is not None for k, v in zip(known, vals, strict=True)]
+            out[f"{err}.{coef}"] = spread(vals)
     for stat in JS_STATISTICS:
-        out[f"js.{stat}"] = spread([r["divergence"][stat].get("js") for r in results])
-    return out
+        vals = [_js(r, stat) for r in results]
+        known = [k or v is not None for k, v in zip(known, vals, strict=True)]
+        out[f"js.{stat}"] = spread(vals)
+    return {"n_policies": sum(known), **out}
+
+
+def run_label(run_id: int, policy_name: str | None, baseline: str | None,
+              execution: Mapping | None) -> str:  # fmt: skip
+    """How pages name an evaluation run: the policy's name (or the baseline), the execution
+    option when it is not plain, and the run's number, e.g. "cpu16 · project (left) · run 4"."""
+    who = policy_name or (f"{baseline} baseline" if baseline else "deleted policy")
+    ex = dict(execution or {})
+    mode = ex.get("mode", "plain")
+    parts = [who]
+    if mode == "project":
+        pr = ex.get("projection") or {}
+        interp = " + interpolation" if pr.get("interpolation") else ""
+        parts.append(f"project ({pr.get('leader', 'left')}{interp})")
+    elif mode == "guide":
+        g = ex.get("guide") or {}
+        parts.append(f"guide (scale {g.get('scale', '?')}, {g.get('schedule', 'all')})")
+    return " · ".join([*parts, f"run {run_id}"])

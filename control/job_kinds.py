@@ -180,16 +180,22 @@ class TeleopReplayParams(JobParams):
     """Replay one stored episode or evaluation trial in a viser view (slider, play, speed)."""
 
     kind: ClassVar[str] = "teleop_replay"
-    references: ClassVar[dict[str, str]] = {"episode_id": "episodes", "trial_id": "eval_trials"}
+    references: ClassVar[dict[str, str]] = {
+        "episode_id": "episodes", "trial_id": "eval_trials", "session_job_id": "jobs",
+    }  # fmt: skip
 
     episode_id: int | None = Field(default=None, ge=1, le=ROW_ID_MAX)
     trial_id: int | None = Field(default=None, ge=1, le=ROW_ID_MAX)
+    session_job_id: int | None = Field(
+        default=None, ge=1, le=ROW_ID_MAX, description="a hardware_session job: its LCM log"
+    )
     idle_timeout_s: float = Field(default=600.0, ge=2.0, le=86_400.0)
 
     @model_validator(mode="after")
     def _exactly_one(self) -> TeleopReplayParams:
-        if (self.trial_id is None) == (self.episode_id is None):
-            raise ValueError("give exactly one of episode_id and trial_id")
+        given = [self.episode_id, self.trial_id, self.session_job_id]
+        if sum(v is not None for v in given) != 1:
+            raise ValueError("give exactly one of episode_id, trial_id and session_job_id")
         return self
 
 
@@ -292,7 +298,13 @@ class HardwareSessionParams(JobParams):
     measured pose, report status live, log the bus; cancelling it is the dashboard's e-stop."""
 
     kind: ClassVar[str] = "hardware_session"
+    references: ClassVar[dict[str, str]] = {"policy_id": "policies"}
 
+    mode: Literal["hold", "teleop", "rollout"] = Field(
+        default="hold",
+        description="hold the measured pose; browser teleop (viser, dead-man enable) recording "
+        "into a hardware dataset; or policy rollouts as a hand-labelled evaluation run",
+    )
     lcm_url: str = Field(default="", max_length=300, description="the drivers' LCM URL")
     suffix_left: LcmSuffix = "_LEFT"
     suffix_right: LcmSuffix = "_RIGHT"
@@ -304,6 +316,21 @@ class HardwareSessionParams(JobParams):
     velocity_scale: float = Field(default=1.0, gt=0.0, le=1.0)
     realtime_priority: int | None = Field(default=None, ge=1, le=99)
     max_duration_s: float = Field(default=3600.0, ge=1.0, le=86_400.0)
+    # teleop
+    dataset_name: DatasetName = "hardware-teleop"
+    teleop_hz: float = Field(default=200.0, ge=50.0, le=200.0, description="control ticks/s")
+    deadman_ms: float = Field(
+        default=500.0, ge=100.0, le=2000.0, description="hold this long after the last refresh"
+    )
+    # rollout
+    policy_id: int | None = Field(default=None, ge=1, le=ROW_ID_MAX)
+    baseline: Literal["scripted"] | None = None
+    n_trials: int = Field(default=10, ge=1, le=500)
+    seed: Seed = 0
+    trial_time_s: float = Field(default=30.0, gt=0.0, le=600.0)
+    trial_pause_s: float = Field(
+        default=10.0, ge=0.0, le=600.0, description="between trials: time to place the box"
+    )
 
     @model_validator(mode="after")
     def _consistent(self) -> HardwareSessionParams:
@@ -311,6 +338,8 @@ class HardwareSessionParams(JobParams):
             raise ValueError("suffix_right: the two arms need different channel suffixes")
         if self.simulated and self.lcm_url:
             raise ValueError("lcm_url: the simulated cell runs in-process (memq://); leave empty")
+        if self.mode == "rollout" and (self.policy_id is None) == (self.baseline is None):
+            raise ValueError("policy_id: a rollout needs exactly one of policy_id and baseline")
         return self
 
 
@@ -334,6 +363,107 @@ class StudySubsetsParams(JobParams):
         return self
 
 
+OFFSET_FAMILIES = ("stretch", "squeeze", "sideways", "twist")
+OFFSET_MODES = ("abrupt", "drift")
+
+
+def _names(value: str, allowed: tuple[str, ...], field: str) -> str:
+    """A comma-separated subset of `allowed` (the CLI's spelling of a list), normalised."""
+    names = [v.strip() for v in value.split(",") if v.strip()]
+    bad = [v for v in names if v not in allowed]
+    if bad or not names:
+        raise ValueError(f"{field}: choose from {list(allowed)}, comma-separated; got {value!r}")
+    return ",".join(dict.fromkeys(names))
+
+
+class CalibrateGraspParams(JobParams, WorldChoice):
+    """Grasp calibration: seeded scripted carries with a mid-air relative-pose offset of the
+    right gripper (families x modes x magnitudes), with failure rates, Wilson intervals and
+    the internal force per offset (worker/evaluation/calibration.py, docs/WORLD.md)."""
+
+    kind: ClassVar[str] = "calibrate_grasp"
+    cli_verb: ClassVar[tuple[str, ...]] = ("calibrate",)
+
+    families: str = Field(default="stretch", description=f"comma-separated: {OFFSET_FAMILIES}")
+    modes: str = Field(default="abrupt", description=f"comma-separated: {OFFSET_MODES}")
+    max_offset_cm: float = Field(default=4.0, gt=0.0, le=10.0, description="largest offset, cm")
+    n_magnitudes: int = Field(default=5, ge=2, le=11, description="0 .. max, evenly, zero included")
+    deg_per_cm: float = Field(default=2.0, ge=0.0, le=10.0, description="rotation per cm of offset")
+    n_seeds: int = Field(default=10, ge=1, le=500, json_schema_extra=cli("--seeds"))
+    seed_start: Seed = 2000
+    distribution: Literal["eval", "train"] = "eval"
+
+    @field_validator("families")
+    @classmethod
+    def _families(cls, value: str) -> str:
+        return _names(value, OFFSET_FAMILIES, "families")
+
+    @field_validator("modes")
+    @classmethod
+    def _modes(cls, value: str) -> str:
+        return _names(value, OFFSET_MODES, "modes")
+
+    def magnitudes(self) -> list[tuple[float, float]]:
+        """(offset m, rotation deg) per magnitude, from zero to the largest."""
+        step = self.max_offset_cm / (self.n_magnitudes - 1)
+        cm = [round(i * step, 6) for i in range(self.n_magnitudes)]
+        return [(c / 100.0, c * self.deg_per_cm) for c in cm]
+
+
+LEROBOT_TASK = "Lift the box with both arms and place it on the shelf."
+DataDirPath = Annotated[
+    str, Field(min_length=1, max_length=500, pattern=r"^[A-Za-z0-9_.][A-Za-z0-9_.\-/ ]*$")
+]
+
+
+class ExportLerobotParams(JobParams):
+    """A dataset's included episodes as a LeRobot v3 dataset (docs/specs/lerobot_v3.md), a
+    folder and a zip of it under <data dir>/exports/ (the dataset page links the zip)."""
+
+    kind: ClassVar[str] = "export_lerobot"
+    cli_verb: ClassVar[tuple[str, ...]] = ("datasets", "export-lerobot")
+    references: ClassVar[dict[str, str]] = {"dataset_id": "datasets"}
+
+    dataset_id: int = Field(ge=1, le=ROW_ID_MAX, json_schema_extra=cli("--dataset"))
+    video_codec: Literal["lossless", "h264"] = Field(
+        default="lossless",
+        description="camera MP4s: lossless H.264 RGB (exact round trip) or H.264 yuv420p "
+        "(plays in browsers, lossy)",
+    )
+    task: str = Field(default=LEROBOT_TASK, min_length=1, max_length=500)
+
+
+class ImportLerobotParams(JobParams):
+    """A LeRobot v3 dataset (a folder or .zip under the data dir) into a new `imported`
+    dataset; the layout is checked first and every problem named."""
+
+    kind: ClassVar[str] = "import_lerobot"
+    cli_verb: ClassVar[tuple[str, ...]] = ("datasets", "import-lerobot")
+    creates_dataset: ClassVar[bool] = True
+
+    name: DatasetName
+    source: DataDirPath = Field(description="path relative to the data dir: folder or .zip")
+    world: WorldName = Field(
+        default=DEFAULT_WORLD, description="world stored on the dataset when the export has none"
+    )
+
+    @field_validator("source")
+    @classmethod
+    def _inside_data_dir(cls, value: str) -> str:
+        if ".." in value.split("/"):
+            raise ValueError("source: a path inside the data dir, without '..'")
+        return value
+
+
+class ExportEpisodeVideoParams(JobParams):
+    """One episode's camera frames as an MP4 (cameras side by side, H.264, plays in browsers)."""
+
+    kind: ClassVar[str] = "export_episode_video"
+    references: ClassVar[dict[str, str]] = {"episode_id": "episodes"}
+
+    episode_id: int = Field(ge=1, le=ROW_ID_MAX)
+
+
 JOB_KINDS: dict[str, type[JobParams]] = {
     p.kind: p
     for p in (
@@ -348,5 +478,9 @@ JOB_KINDS: dict[str, type[JobParams]] = {
         AnalyzeRunParams,
         HardwareSessionParams,
         StudySubsetsParams,
+        ExportLerobotParams,
+        ImportLerobotParams,
+        ExportEpisodeVideoParams,
+        CalibrateGraspParams,
     )
 }

@@ -3,7 +3,8 @@
 A `StudyDefinition` (stored on the `studies` row, loadable from and savable to YAML) plans into
 a graph of jobs (control/dag.py): the source (generated, or an existing dataset) -> one
 perturbation per level -> one `study_subsets` job that draws the nested subsets -> per cell
-`train_policy` -> `evaluate` -> `analyze_run`.
+`train_policy` -> `evaluate` -> `analyze_run`, and with an `execution` axis one `evaluate` ->
+`analyze_run` per execution option on every cell's policy.
 
 Semantics (docs/studies.md):
 - each level perturbs the source once (eta = 0 regenerates it exactly), so every level holds
@@ -90,6 +91,42 @@ class EvalSpec(_Spec):
     max_duration_s: float = Field(default=40.0, gt=0, le=600)
 
 
+class ExecutionSpec(_Spec):
+    """One execution option of the study's `execution` axis (docs/specs/execution.md): how
+    every cell's policy turns predicted chunks into commands while both grippers hold the box.
+    Only the options of its mode reach the evaluate job, so a `plain` entry plans exactly the
+    evaluation a study without the axis plans (same content key: it is reused)."""
+
+    mode: Literal["plain", "project", "guide"] = "plain"
+    leader: Literal["left", "right", "symmetric"] = "left"  # project
+    project_interpolation: bool = False  # project
+    guidance_scale: float = Field(default=0.01, ge=0.0, le=10.0)  # guide
+    guidance_schedule: Literal["all", "late", "last"] = "all"  # guide
+    name: str | None = Field(default=None, min_length=1, max_length=40,
+                             pattern=r"^[A-Za-z0-9_+=.-]+$")  # fmt: skip
+
+    def params(self) -> dict[str, Any]:
+        """The evaluate job's params for this option ({} for plain: the defaults)."""
+        if self.mode == "project":
+            return {"execution": "project", "leader": self.leader,
+                    "project_interpolation": self.project_interpolation}  # fmt: skip
+        if self.mode == "guide":
+            return {"execution": "guide", "guidance_scale": self.guidance_scale,
+                    "guidance_schedule": self.guidance_schedule}  # fmt: skip
+        return {}
+
+    @property
+    def label(self) -> str:
+        """The option's name in node names, rows and charts (`name` when given)."""
+        if self.name:
+            return self.name
+        if self.mode == "project":
+            return f"project-{self.leader}" + ("+interp" if self.project_interpolation else "")
+        if self.mode == "guide":
+            return f"guide-{self.guidance_scale:g}-{self.guidance_schedule}"
+        return "plain"
+
+
 DEFAULT_LEVELS = [
     Level(name="L0", eta=0.0),
     Level(name="L1", eta=0.001),
@@ -114,6 +151,8 @@ class StudyDefinition(_Spec):
     train: TrainSpec = Field(default_factory=TrainSpec)
     evaluation: EvalSpec = Field(default_factory=EvalSpec)
     analysis: bool = True
+    # None: one plain evaluation per cell, planned exactly as before the axis existed
+    execution: list[ExecutionSpec] | None = Field(default=None, min_length=1, max_length=12)
 
     @field_validator("sizes")
     @classmethod
@@ -129,8 +168,29 @@ class StudyDefinition(_Spec):
             raise ValueError("levels: names must be distinct")
         return v
 
+    @field_validator("execution")
+    @classmethod
+    def _execution(cls, v: list[ExecutionSpec] | None) -> list[ExecutionSpec] | None:
+        if v is not None:
+            labels = [e.label for e in v]
+            if len(set(labels)) != len(labels):
+                raise ValueError(f"execution: option names must be distinct, got {labels}")
+        return v
+
+    def executions(self) -> list[tuple[str, ExecutionSpec]]:
+        """(node suffix, option) per execution. The option labelled `plain` (and the one
+        implicit plain option without the axis) keeps the node names a study without the axis
+        has (`evaluate/50/L0/s0`): a node's name enters the keys of the jobs that take inputs
+        from it, so its analysis keeps its key too and is reused. The others get "/<label>"."""
+        if self.execution is None:
+            return [("", ExecutionSpec())]
+        return [("" if e.label == "plain" else f"/{e.label}", e) for e in self.execution]
+
     def to_yaml(self) -> str:
-        return yaml.safe_dump(self.model_dump(mode="json"), sort_keys=False)
+        data = self.model_dump(mode="json")
+        if data.get("execution") is None:
+            data.pop("execution", None)  # a file without the axis stays as it was written
+        return yaml.safe_dump(data, sort_keys=False)
 
     @classmethod
     def from_yaml(cls, text: str) -> StudyDefinition:
@@ -231,15 +291,20 @@ def plan(defn: StudyDefinition) -> list[PlannedJob]:
                     eval_params["num_inference_steps"] = ev.num_inference_steps
                 if ev.world is not None:
                     eval_params["world"] = ev.world
-                jobs.append(PlannedJob(
-                    f"evaluate/{tag}", "evaluate", eval_params, deps=[f"train/{tag}"],
-                    inputs={"policy_id": _ref(f"train/{tag}", "policy_id")}, cell=cell,
-                ))  # fmt: skip
-                if defn.analysis:
+                for suffix, ex in defn.executions():
+                    ecell = {**cell, "execution": ex.label}
                     jobs.append(PlannedJob(
-                        f"analyze/{tag}", "analyze_run", {}, deps=[f"evaluate/{tag}"],
-                        inputs={"run_id": _ref(f"evaluate/{tag}", "run_id")}, cell=cell,
+                        f"evaluate/{tag}{suffix}", "evaluate", {**eval_params, **ex.params()},
+                        deps=[f"train/{tag}"],
+                        inputs={"policy_id": _ref(f"train/{tag}", "policy_id")}, cell=ecell,
                     ))  # fmt: skip
+                    if defn.analysis:
+                        jobs.append(PlannedJob(
+                            f"analyze/{tag}{suffix}", "analyze_run", {},
+                            deps=[f"evaluate/{tag}{suffix}"],
+                            inputs={"run_id": _ref(f"evaluate/{tag}{suffix}", "run_id")},
+                            cell=ecell,
+                        ))  # fmt: skip
     keys: dict[str, str] = {}
     for j in jobs:
         j.key = keys[j.name] = _key(j, keys)

@@ -1,8 +1,10 @@
-"""A study's state and report, read from the rows its jobs wrote: per cell the dataset,
-policy and run, the outcome counts with Wilson intervals, the knot errors and the curvature
-statistics; per level the study's Table I; across cells the pooled correlation summary and a
-binomial GLM of success on log(size) and eta. The app serves it as JSON, CSV and one
-self-contained HTML file."""
+"""A study's state and report, read from the rows its jobs wrote: per cell (and per execution
+option when the study has an `execution` axis: one row per cell x execution) the dataset,
+policy and run, the outcome counts with Wilson intervals, the knot and executed-command
+errors, the internal force and the curvature statistics; per level the study's Table I;
+across cells the pooled correlation summary and a binomial GLM of success on log(size) and
+eta (per execution option). The app serves it as JSON, CSV and one self-contained HTML
+file."""
 
 from __future__ import annotations
 
@@ -30,6 +32,8 @@ class CellStatus(BaseModel):
     level: str
     eta: float
     train_seed: int
+    execution: str = "plain"  # the execution option's label (docs/specs/execution.md)
+    key: str = ""  # "size/level/s<seed>" (+ "/<execution>" with an execution axis)
     state: str  # waiting | running | succeeded | failed | blocked | short | cancelled
     stages: dict[str, str | None] = Field(default_factory=dict)  # stage -> job state
     job_ids: dict[str, int | None] = Field(default_factory=dict)
@@ -80,27 +84,30 @@ def study_status(s: Session, study: Study) -> StudyStatus:
     subsets = found.get("subsets")
     cells_ds = ((subsets.result or {}).get("cells") or {}) if subsets is not None else {}
     cells = []
-    for size in defn.sizes:
-        for lv in defn.levels:
-            for seed in defn.train.seeds:
-                tag = f"{size}/{lv.name}/s{seed}"
-                stages = {st: found.get(f"{st}/{tag}") for st in STAGES if f"{st}/{tag}" in found}
-                state, reason = _cell_state(stages)
-                train, ev = stages.get("train"), stages.get("evaluate")
-                done = sum(
-                    1.0 if j.state == JobState.succeeded.value else float(j.progress or 0)
-                    for j in stages.values() if j is not None
-                )  # fmt: skip
-                cells.append(CellStatus(
-                    size=size, level=lv.name, eta=lv.eta, train_seed=seed, state=state,
-                    stages={k: _state(v) for k, v in stages.items()},
-                    job_ids={k: (v.id if v else None) for k, v in stages.items()},
-                    progress=done / max(1, len(stages)),
-                    dataset_id=cells_ds.get(cell_name(size, lv.name)),
-                    policy_id=(train.result or {}).get("policy_id") if train else None,
-                    run_id=(ev.result or {}).get("run_id") if ev else None,
-                    reason=reason,
-                ))  # fmt: skip
+    grid = [(size, lv, seed, *ex) for size in defn.sizes for lv in defn.levels
+            for seed in defn.train.seeds for ex in defn.executions()]  # fmt: skip
+    for size, lv, seed, suffix, ex in grid:
+        tag = f"{size}/{lv.name}/s{seed}"
+        names = {"train": f"train/{tag}", "evaluate": f"evaluate/{tag}{suffix}",
+                 "analyze": f"analyze/{tag}{suffix}"}  # fmt: skip
+        stages = {st: found.get(n) for st, n in names.items() if n in found}
+        state, reason = _cell_state(stages)
+        train, ev = stages.get("train"), stages.get("evaluate")
+        done = sum(
+            1.0 if j.state == JobState.succeeded.value else float(j.progress or 0)
+            for j in stages.values() if j is not None
+        )  # fmt: skip
+        cells.append(CellStatus(
+            size=size, level=lv.name, eta=lv.eta, train_seed=seed, execution=ex.label,
+            key=f"{tag}{suffix}", state=state,
+            stages={k: _state(v) for k, v in stages.items()},
+            job_ids={k: (v.id if v else None) for k, v in stages.items()},
+            progress=done / max(1, len(stages)),
+            dataset_id=cells_ds.get(cell_name(size, lv.name)),
+            policy_id=(train.result or {}).get("policy_id") if train else None,
+            run_id=(ev.result or {}).get("run_id") if ev else None,
+            reason=reason,
+        ))  # fmt: skip
     setup_names = ["source"] * ("source" in found) + [f"level/{lv.name}" for lv in defn.levels]
     setup = {n: _state(found.get(n)) for n in [*setup_names, "subsets"]}
     levels = {
@@ -163,9 +170,24 @@ def _corr(analysis: dict | None) -> dict[str, Any]:
     return out
 
 
+def force_row(sm: RunSummary) -> dict[str, Any]:
+    """The internal force of a run as the report and the comparison show it (N): the time
+    mean of |f_int| pooled over held knots, and the per-trial peaks of |f_int| (median, max)
+    and of the tension; `filter` says how the stored figures were sampled (internal_force.md)."""
+    f = sm.force or {}
+    peaks = (f.get("per_trial") or {}).get("f_max") or {}
+    tension = (f.get("per_trial") or {}).get("tension_max") or {}
+    return {
+        "n_trials": f.get("n_trials", 0), "n_knots": f.get("n_knots", 0),
+        "mean": f.get("f_mean"), "peak_median": peaks.get("q50"), "peak_max": f.get("f_max"),
+        "tension_peak_median": tension.get("q50"), "filter": f.get("filter"),
+    }  # fmt: skip
+
+
 def cell_report(cell: CellStatus, run: EvalRun | None) -> dict[str, Any]:
     row: dict[str, Any] = {
         "size": cell.size, "level": cell.level, "eta": cell.eta, "train_seed": cell.train_seed,
+        "execution": cell.execution, "key": cell.key,
         "state": cell.state, "reason": cell.reason, "dataset_id": cell.dataset_id,
         "policy_id": cell.policy_id, "run_id": cell.run_id,
     }  # fmt: skip
@@ -182,8 +204,12 @@ def cell_report(cell: CellStatus, run: EvalRun | None) -> dict[str, Any]:
         full_success_wilson=_interval(sm.wilson_full_success),
         knot_pos_cm={"mean": pos.mean, "std": pos.std, "median": pos.q50, "n": pos.n},
         knot_rot_deg={"mean": rot.mean, "std": rot.std, "median": rot.q50, "n": rot.n},
+        command_pos_cm={k: (sm.command_errors.get("position_cm") or {}).get(k)
+                        for k in ("mean", "max", "n")},
+        execution_options=sm.execution,
+        force=force_row(sm),
         curvature=_corr((run.summary or {}).get("analysis")),
-    )
+    )  # fmt: skip
     return row
 
 
@@ -218,6 +244,13 @@ def _glm(rows: list[dict[str, Any]]) -> dict[str, Any]:
     }  # fmt: skip
 
 
+def _by_execution(rows: list[dict[str, Any]]) -> dict[str, list[dict[str, Any]]]:
+    out: dict[str, list[dict[str, Any]]] = {}
+    for r in rows:
+        out.setdefault(r["execution"], []).append(r)
+    return out
+
+
 def study_report(s: Session, study: Study) -> dict[str, Any]:
     status = study_status(s, study)
     rows = [cell_report(c, s.get(EvalRun, c.run_id) if c.run_id else None) for c in status.cells]
@@ -234,32 +267,40 @@ def study_report(s: Session, study: Study) -> dict[str, Any]:
             "measured_pos_err_cm": st.measured_transport_pos_err_cm_mean,
             "measured_rot_err_deg": st.measured_transport_rot_err_deg_mean,
         }  # fmt: skip
-    analyses = []
+    analyses: dict[str, list[dict]] = {}
     for c in status.cells:
         run = s.get(EvalRun, c.run_id) if c.run_id else None
         if run is not None and (run.summary or {}).get("analysis"):
-            analyses.append(run.summary["analysis"])
-    pooled = summarize_across_policies(analyses) if analyses else {"n_policies": 0}
+            analyses.setdefault(c.execution, []).append(run.summary["analysis"])
+    by_ex = _by_execution(rows)
+    pooled = {ex: summarize_across_policies(analyses[ex]) if analyses.get(ex) else
+              {"n_policies": 0} for ex in by_ex}  # fmt: skip
+    glms = {ex: _glm(r) for ex, r in by_ex.items()}
+    first = next(iter(by_ex))  # the first execution option (plain without the axis)
     return {
         "study": {"id": study.id, "name": study.name, "state": status.state},
         "definition": study.config,
+        "executions": list(by_ex),
         "cells": rows,
         "table1": table1,
-        "pooled_correlation": pooled,
-        "glm": _glm(rows),
+        "pooled_correlation": pooled[first],
+        "glm": glms[first],
+        "pooled_correlation_by_execution": pooled,
+        "glm_by_execution": glms,
     }
 
 
 CSV_COLUMNS = (
-    "size", "level", "eta", "train_seed", "state", "dataset_id", "policy_id", "run_id",
+    "size", "level", "eta", "train_seed", "execution", "state", "dataset_id", "policy_id", "run_id",
     "n_trials", "I", "II", "III", "IV", "binary_success_rate", "binary_low", "binary_high",
     "full_success_rate", "full_low", "full_high", "pos_cm_mean", "pos_cm_std", "rot_deg_mean",
-    "rot_deg_std", "pearson_pos", "spearman_pos", "js_K_mean", "js_K_max", "reason",
+    "rot_deg_std", "cmd_pos_cm_mean", "force_mean_n", "force_peak_median_n", "force_peak_max_n",
+    "pearson_pos", "spearman_pos", "js_K_mean", "js_K_max", "reason",
 )  # fmt: skip
 
 
 def report_csv(report: dict[str, Any]) -> str:
-    """One row per cell."""
+    """One row per cell (per cell x execution option with an execution axis)."""
     buf = io.StringIO()
     w = csv.writer(buf)
     w.writerow(CSV_COLUMNS)
@@ -268,13 +309,16 @@ def report_csv(report: dict[str, Any]) -> str:
         bw, fw = r.get("binary_success_wilson") or {}, r.get("full_success_wilson") or {}
         pos, rot = r.get("knot_pos_cm") or {}, r.get("knot_rot_deg") or {}
         cv = r.get("curvature") or {}
+        fo = r.get("force") or {}
         w.writerow([
-            r["size"], r["level"], r["eta"], r["train_seed"], r["state"], r["dataset_id"],
+            r["size"], r["level"], r["eta"], r["train_seed"], r["execution"], r["state"],
+            r["dataset_id"],
             r["policy_id"], r["run_id"], r.get("n_trials"), *(oc.get(o) for o in OUTCOMES),
             r.get("binary_success_rate"), bw.get("low"), bw.get("high"),
             r.get("full_success_rate"), fw.get("low"), fw.get("high"),
             pos.get("mean"), pos.get("std"), rot.get("mean"), rot.get("std"),
-            (cv.get("pos_err.pearson") or {}).get("statistic"),
+            (r.get("command_pos_cm") or {}).get("mean"), fo.get("mean"), fo.get("peak_median"),
+            fo.get("peak_max"), (cv.get("pos_err.pearson") or {}).get("statistic"),
             (cv.get("pos_err.spearman") or {}).get("statistic"),
             (cv.get("js.K_mean") or {}).get("js"), (cv.get("js.K_max") or {}).get("js"),
             r.get("reason") or "",

@@ -25,6 +25,10 @@ HANDLERS: dict[str, str] = {
     "teleop_session": "worker.jobs.teleop:run_teleop_session",
     "teleop_replay": "worker.jobs.teleop:run_teleop_replay",
     "hardware_session": "worker.jobs.hardware:run_hardware_session",
+    "calibrate_grasp": "worker.jobs.calibration:run_calibrate_grasp",
+    "export_lerobot": "worker.jobs.interop:run_export_lerobot",
+    "import_lerobot": "worker.jobs.interop:run_import_lerobot",
+    "export_episode_video": "worker.jobs.interop:run_export_episode_video",
 }
 
 

@@ -10,7 +10,7 @@ import shutil
 from pathlib import Path
 from typing import Annotated
 
-from fastapi import APIRouter, Response
+from fastapi import APIRouter, Query, Response
 from fastapi import Path as PathParam
 from fastapi.responses import FileResponse
 from sqlalchemy import func, select
@@ -27,8 +27,9 @@ from app.schemas import (
 )
 from control.datasets import choose_subset, make_subset, store_index
 from control.db import ROW_ID_MAX
-from control.models import Dataset, Episode, Job, JobState, Policy
-from control.queue import FAILED_KEY, dataset_name_taken
+from control.job_kinds import JOB_KINDS
+from control.models import Dataset, Episode, Job, Policy, Study
+from control.queue import ACTIVE_STATES, FAILED_KEY, dataset_name_taken
 
 router = APIRouter(prefix="/api", tags=["datasets"])
 DatasetId = Annotated[int, PathParam(ge=1, le=ROW_ID_MAX)]
@@ -102,29 +103,70 @@ def create_subset(dataset_id: DatasetId, body: SubsetCreate, session: SessionDep
     return out
 
 
+def dependants(session: SessionDep, ds: Dataset) -> list[str]:
+    """What would break if `ds` went away, each named: subsets and perturbations of it,
+    policies trained on it, queued or running jobs that read it, the study that made it."""
+    out = [
+        f"{c.kind} dataset {c.id} {c.name!r}"
+        for c in session.scalars(select(Dataset).where(Dataset.parent_id == ds.id))
+    ]
+    out += [
+        f"policy {p.id} {p.name!r}"
+        for p in session.scalars(select(Policy).where(Policy.dataset_id == ds.id))
+    ]
+    active = session.scalars(select(Job).where(Job.state.in_(ACTIVE_STATES)))
+    for job in active:
+        schema = JOB_KINDS.get(job.kind)
+        fields = [
+            f for f, table in (schema.references if schema else {}).items() if table == "datasets"
+        ]
+        params = job.params or {}
+        ids = [params.get(f) for f in fields] + list(params.get("level_dataset_ids") or [])
+        if ds.id in ids and job.id != ds.job_id:
+            out.append(f"{job.state} job {job.id} ({job.kind})")
+    made_by = session.get(Job, ds.job_id) if ds.job_id else None
+    if made_by is not None and made_by.study_id is not None:
+        study = session.get(Study, made_by.study_id)
+        out.append(f"study {made_by.study_id} {study.name if study else ''!r}")
+    return out
+
+
 @router.delete(
     "/datasets/{dataset_id}",
     status_code=204,
     responses=responses(404, 409),
     response_class=Response,
 )
-def delete_failed_dataset(
-    dataset_id: DatasetId, session: SessionDep, settings: SettingsDep
+def delete_dataset(
+    dataset_id: DatasetId,
+    session: SessionDep,
+    settings: SettingsDep,
+    confirm: Annotated[
+        bool, Query(description="required for a dataset whose job succeeded")
+    ] = False,
 ) -> Response:
-    """Remove what a job that failed for good left behind (rows and store). Only such a
-    dataset, and only while no subset or policy refers to it."""
+    """Remove a dataset: its rows, and its store unless another dataset's rows point at it
+    (a subset shares its parent's store). Refused (409, naming them) while anything depends
+    on it; what a failed job left behind goes without `confirm`, anything else needs it."""
     ds = _dataset_or_404(session, dataset_id)
     job = session.get(Job, ds.job_id) if ds.job_id else None
+    if job is not None and job.state in ACTIVE_STATES:
+        raise problem(409, f"its job {job.id} is still {job.state}", ["path", "dataset_id"])
+    users = dependants(session, ds)
+    if users:
+        msg = f"dataset {ds.id} {ds.name!r} is used by " + ", ".join(users)
+        raise problem(409, msg, ["path", "dataset_id"])
     failed = FAILED_KEY in (ds.params or {}) or (job is not None and job.state == "failed")
-    if not failed:
-        raise problem(409, "only a dataset whose job failed can be deleted", ["path", "dataset_id"])
-    if job is not None and job.state in (JobState.queued.value, JobState.running.value):
-        raise problem(409, "its job is still running", ["path", "dataset_id"])
-    children = session.scalar(select(func.count(Dataset.id)).where(Dataset.parent_id == ds.id))
-    users = session.scalar(select(func.count(Policy.id)).where(Policy.dataset_id == ds.id))
-    if children or users:
-        raise problem(409, "subsets or policies refer to this dataset", ["path", "dataset_id"])
-    store = (settings.data_dir / ds.store_path).resolve() if ds.store_path else None
+    if not failed and not confirm:
+        n = len(ds.episodes)
+        msg = f"dataset {ds.id} {ds.name!r} holds {n} episodes: delete it with confirm=true"
+        raise problem(409, msg, ["query", "confirm"])
+    shared = session.scalar(
+        select(func.count(Dataset.id)).where(
+            Dataset.store_path == ds.store_path, Dataset.id != ds.id
+        )
+    )
+    store = (settings.data_dir / ds.store_path).resolve() if ds.store_path and not shared else None
     session.delete(ds)
     session.commit()
     root = settings.data_dir.resolve()

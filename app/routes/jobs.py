@@ -1,13 +1,14 @@
-"""/api/jobs: create, list, get, cancel."""
+"""/api/jobs: create, list, get, cancel, and download what an export job wrote."""
 
 from __future__ import annotations
 
 from typing import Annotated
 
 from fastapi import APIRouter, Body, HTTPException, Path, Query, Request
+from fastapi.responses import FileResponse
 from pydantic import ValidationError
 
-from app.deps import QueueDep
+from app.deps import QueueDep, SettingsDep
 from app.errors import problem, responses
 from app.schemas import JobCreate, JobList, JobPublic, job_public
 from app.security import authenticated
@@ -18,6 +19,8 @@ from control.queue import InvalidReference, JobNotFound, NameTaken, format_valid
 router = APIRouter(prefix="/api/jobs", tags=["jobs"])
 STATE_PATTERN = "^(queued|running|succeeded|failed|cancelled|blocked)$"
 JobId = Annotated[int, Path(ge=1, le=ROW_ID_MAX)]
+ARTIFACT_DIR = "exports"  # the only folder (under the data dir) whose files jobs serve
+MEDIA_TYPES = {".zip": "application/zip", ".mp4": "video/mp4"}
 
 
 @router.post("", response_model=JobPublic, status_code=201, responses=responses(409))
@@ -67,3 +70,31 @@ def cancel_job(request: Request, job_id: JobId, queue: QueueDep) -> JobPublic:
         return job_public(queue.cancel(job_id), authenticated(request))
     except JobNotFound as err:
         raise problem(404, str(err), ["path", "job_id"]) from err
+
+
+@router.get(
+    "/{job_id}/artifact",
+    response_class=FileResponse,
+    responses={**responses(404, 409), 200: {"content": {t: {} for t in MEDIA_TYPES.values()}}},
+)
+def job_artifact(job_id: JobId, queue: QueueDep, settings: SettingsDep, download: bool = False):  # noqa: ANN201
+    """The file a succeeded export job wrote (its result's `artifact`, a path under
+    <data dir>/exports/): a LeRobot zip, an episode MP4. `download=true` asks the browser to
+    save it rather than show it."""
+    try:
+        job = queue.get(job_id)
+    except JobNotFound as err:
+        raise problem(404, str(err), ["path", "job_id"]) from err
+    rel = (job.result or {}).get("artifact")
+    if job.state != "succeeded" or not isinstance(rel, str):
+        msg = f"job {job_id} ({job.state}) has no file to download"
+        raise problem(409, msg, ["path", "job_id"])
+    base = (settings.data_dir / ARTIFACT_DIR).resolve()
+    path = (settings.data_dir / rel).resolve()
+    if base not in path.parents or not path.is_file():
+        raise problem(404, f"job {job_id}'s file is gone", ["path", "job_id"])
+    media = MEDIA_TYPES.get(path.suffix, "application/octet-stream")
+    disposition = "attachment" if download or path.suffix == ".zip" else "inline"
+    return FileResponse(
+        path, media_type=media, filename=path.name, content_disposition_type=disposition
+    )

@@ -53,7 +53,7 @@ def test_train_then_evaluate_from_the_forms(system, browser_page):
     page.fill("#eval-limit", "8")
     page.click("#eval-submit")
     page.wait_for_url("**/evaluation/*", timeout=600_000)
-    page.wait_for_selector("#success-bar .barlayer .trace", timeout=30_000)
+    page.wait_for_selector("#success-bar .barlayer .trace", state="attached", timeout=30_000)
     assert page.locator("#success-bar .barlayer .trace").count() == 4  # I, II, III, IV
     assert page.locator("#trials-table tr[data-trial]").count() == 2
     assert page.locator("#error-table tr[data-run-id]").count() == 1

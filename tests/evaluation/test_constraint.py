@@ -12,9 +12,12 @@ from worker.evaluation.constraint import (
     POS_EDGES_CM,
     HoldRule,
     chunk_errors_cm_deg,
+    data_edges,
     error_stats,
+    error_summary,
     histogram,
     knot_errors,
+    nice_ceil,
 )
 from worker.robot import model
 from worker.robot.geometry import inverse, make_transform, so3_exp
@@ -104,6 +107,18 @@ def test_stats_and_histogram_known_values():
     assert h["overflow"] == 1 and sum(h["counts"]) == 5
     assert h["counts"][0] == 1 and h["counts"][10] == 1 and h["counts"][99] == 0
     assert error_stats([])["mean"] is None
+
+
+def test_histograms_take_their_range_from_the_data():
+    small = np.linspace(0.001, 0.02, 200)  # projected errors: all below 0.2 mm
+    h = error_summary(small, small)["histogram_position_cm"]
+    assert h["edges"][-1] == pytest.approx(0.02) and len(h["counts"]) == 50
+    assert sum(h["counts"]) + h["overflow"] == 200 and max(h["counts"]) < 10  # resolved
+    outliers = np.concatenate([np.full(996, 0.5), [30.0] * 4])  # 0.4 % far out
+    h = error_summary(outliers, outliers)["histogram_position_cm"]
+    assert h["edges"][-1] == pytest.approx(0.5) and h["overflow"] == 4
+    assert nice_ceil(0.37) == 0.5 and nice_ceil(3.0) == 5.0 and nice_ceil(0.2) == 0.2
+    assert data_edges([0.0, 0.0])[-1] == pytest.approx(1e-6) and data_edges([])[-1] == 1.0
 
 
 def test_hold_rule():

@@ -4,6 +4,8 @@ example study files load and plan."""
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import httpx
 import pytest
 
@@ -33,9 +35,14 @@ def analysis(r: float, js: float) -> dict:
     }
 
 
-def finish(s, defn: StudyDefinition, analysed: dict | None = None) -> dict[str, int]:  # noqa: ANN001
+def finish(
+    s,  # noqa: ANN001
+    defn: StudyDefinition,
+    analysed: dict | None = None,
+    summary_of: Callable[[str], dict] | None = None,
+) -> dict[str, int]:
     """Mark every job of the study succeeded with the rows its result names; `analysed`: the
-    analysis stored on every run."""
+    analysis stored on every run; `summary_of(node)`: a run's summary fields by its node."""
     ids: dict[str, int] = {}
     for node, job in job_ids(s, defn).items():
         if node.startswith(("source", "level/")):
@@ -59,12 +66,13 @@ def finish(s, defn: StudyDefinition, analysed: dict | None = None) -> dict[str, 
             s.flush()
             job.result, ids[node] = {"policy_id": p.id}, p.id
         elif node.startswith("evaluate/"):
-            summary = RunSummary(n=4, counts=COUNTS, binary_success_rate=0.75,
-                                 full_success_rate=0.5, wilson_full_success=FULL,
-                                 wilson_binary_success=wilson_interval(3, 4),
-                                 analysis=analysed)  # fmt: skip
-            run = EvalRun(n_trials=4, policy_id=ids["train/" + node.removeprefix("evaluate/")],
-                          summary=summary.model_dump(mode="json"))  # fmt: skip
+            fields = {"n": 4, "counts": COUNTS, "binary_success_rate": 0.75,
+                      "full_success_rate": 0.5, "wilson_full_success": FULL,
+                      "wilson_binary_success": wilson_interval(3, 4), "analysis": analysed,
+                      **(summary_of(node) if summary_of else {})}  # fmt: skip
+            summary = RunSummary(**fields)
+            train = "train/" + "/".join(node.split("/")[1:4])  # less an execution suffix
+            run = EvalRun(n_trials=4, policy_id=ids[train], summary=summary.model_dump(mode="json"))
             s.add(run)
             s.flush()
             job.result, ids[node] = {"run_id": run.id}, run.id

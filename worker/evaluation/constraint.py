@@ -8,7 +8,10 @@ interpolated physics-rate commands) give X_LR_k by analytic FK, compared with th
     position error    e_p = |p_LR_k - p_LR_ref|      (metres here; reported in cm)
     orientation error e_R = angle(R_LR_ref^T R_LR_k)  (SO(3) geodesic, rad; reported in deg)
 
-Aggregates use fixed histogram edges so that runs can be compared bin by bin.
+Aggregated histograms take their range from the data (`data_edges`: 0 to a round number just
+above the 99.5 % quantile, 50 bins, the rest counted as overflow), so sub-millimetre errors are
+resolved and a few outliers do not squeeze the bulk into one bar; `histogram` on the fixed
+edges below stays available for bin-by-bin comparisons.
 """
 
 from __future__ import annotations
@@ -26,6 +29,8 @@ from worker.robot.kinematics import X_LR, X_LR_batch
 POS_EDGES_CM = np.linspace(0.0, 10.0, 101)
 ROT_EDGES_DEG = np.linspace(0.0, 20.0, 101)
 QUANTILES = (0.05, 0.25, 0.5, 0.75, 0.95)
+DATA_BINS = 50
+DATA_QUANTILE = 0.995  # the range covers this share of the values; the rest is overflow
 
 
 def knot_errors(q_ref14: np.ndarray, q_pred: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -104,11 +109,32 @@ def histogram(values: np.ndarray | Sequence[float], edges: np.ndarray) -> dict:
     }
 
 
+def nice_ceil(x: float) -> float:
+    """The smallest of 1, 2, 2.5, 5 x 10^k that is >= x (x > 0)."""
+    k = math.floor(math.log10(x))
+    for m in (1.0, 2.0, 2.5, 5.0, 10.0):
+        if m * 10.0**k >= x * (1 - 1e-12):
+            return m * 10.0**k
+    return 10.0 ** (k + 1)
+
+
+def data_edges(values: np.ndarray | Sequence[float], n_bins: int = DATA_BINS) -> np.ndarray:
+    """Edges 0 .. a round number just above the `DATA_QUANTILE` quantile of the finite values
+    (errors are >= 0); 0 .. 1 for no values, 0 .. 1e-6 when every value is 0."""
+    v = np.asarray(values, dtype=np.float64).ravel()
+    v = v[np.isfinite(v)]
+    if v.size == 0:
+        return np.linspace(0.0, 1.0, n_bins + 1)
+    top = float(np.quantile(v, DATA_QUANTILE))
+    top = top if top > 0 else float(v.max())
+    return np.linspace(0.0, nice_ceil(top) if top > 0 else 1e-6, n_bins + 1)
+
+
 def error_summary(pos_cm: np.ndarray, rot_deg: np.ndarray) -> dict:
-    """Stats and fixed-edge histograms of pooled knot errors (cm, deg)."""
+    """Stats and data-range histograms of pooled knot errors (cm, deg)."""
     return {
         "position_cm": error_stats(pos_cm),
         "orientation_deg": error_stats(rot_deg),
-        "histogram_position_cm": histogram(pos_cm, POS_EDGES_CM),
-        "histogram_orientation_deg": histogram(rot_deg, ROT_EDGES_DEG),
+        "histogram_position_cm": histogram(pos_cm, data_edges(pos_cm)),
+        "histogram_orientation_deg": histogram(rot_deg, data_edges(rot_deg)),
     }

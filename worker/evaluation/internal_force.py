@@ -20,6 +20,12 @@ reported apart (pad normal forces).
 force swings within one knot period; pressing the box onto the table or the shelf is not
 internal force and is left out) and reduces each knot's segment to `COLUMNS`; `force_summary`
 reduces a trial's held knots, `run_force` a run's trials.
+
+Older records: before the issue-18 commit (d4f1de5) the meter counted every step in which both
+grippers touched the box, on the table and at placing too (100-280 N of pushing against a
+board). Such a record's `force` has no `filter` mark and its `internal_force` rows are finite
+at held knots where the box rests on the table; `trial_force` recognises it and recomputes
+the summary from the trial arrays at knot resolution (`on_board`), marked `FILTER_KNOTS`.
 """
 
 from __future__ import annotations
@@ -29,6 +35,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from worker.evaluation.constraint import error_stats
+from worker.sim import layout
 from worker.sim.contact_forces import GripperBoxContact, gripper_box_contact
 from worker.sim.scene import Scene
 
@@ -36,6 +43,9 @@ from worker.sim.scene import Scene
 COLUMNS = ("f_mean", "f_max", "tension_max", "squeeze_max", "tau_mean", "tau_max")
 SUMMARY_MEAN = ("f_mean", "tau_mean")  # time means (mean over held knots)
 SUMMARY_MAX = ("f_max", "tension_max", "squeeze_max", "tau_max")  # peaks (max over held knots)
+FILTER_CARRIED = "carried"  # physics steps in which the grippers alone carry the box
+FILTER_KNOTS = "recomputed: held knots with the box off every board"  # an older record's
+BOARD_TOL = 0.005  # m: a box centre this close above a board's resting height rests on it
 
 
 def internal_wrench(
@@ -142,7 +152,59 @@ def force_summary(internal: np.ndarray, held: np.ndarray, pad_normal: np.ndarray
     out["net_mean"] = (
         float(np.linalg.norm(net[:, 0, :3] + net[:, 1, :3], axis=-1).mean()) if net.size else None
     )
+    out["filter"] = FILTER_CARRIED
     return out
+
+
+def on_board(box_pose: np.ndarray) -> np.ndarray:
+    """(N+1,) bool: the box centre rests on the table or on a shelf board at that knot (within
+    `BOARD_TOL` of its resting height there; a shelf board only under the tower)."""
+    b = np.asarray(box_pose, dtype=np.float64)
+    z, y = b[:, 2], b[:, 1]
+    out = np.abs(z - layout.BOX_HALF_Z) < BOARD_TOL
+    under = np.abs(y - layout.SHELF_Y) < 0.5 * (layout.SHELF_BOARD[1] + layout.BOX_SIZE[1])
+    for top in layout.SHELF_TOPS:
+        out |= under & (np.abs(z - (top + layout.BOX_HALF_Z)) < BOARD_TOL)
+    return out
+
+
+def predates_carried_filter(arrays: dict[str, np.ndarray]) -> bool:
+    """The record's force rows were sampled with the older filter: some held knot whose whole
+    segment had the box on a board (at that knot and the one before) still has a finite row
+    (the carried filter leaves such a segment NaN)."""
+    if "internal_force" not in arrays:
+        return False
+    board = on_board(arrays["box_pose"])
+    whole = board & np.concatenate([[True], board[:-1]])
+    rows = np.asarray(arrays["internal_force"], dtype=np.float64)
+    finite = np.all(np.isfinite(rows), axis=1)
+    return bool(np.any(np.asarray(arrays["knot_held"], dtype=bool) & whole & finite))
+
+
+def recompute_force(arrays: dict[str, np.ndarray]) -> dict:
+    """`force_summary` of an older record over the held knots whose segment ends and starts
+    with the box off every board (knot resolution: the per-step samples are not stored)."""
+    board = on_board(arrays["box_pose"])
+    touched = board | np.concatenate([[True], board[:-1]])
+    held = np.asarray(arrays["knot_held"], dtype=bool) & ~touched
+    out = force_summary(arrays["internal_force"], held, arrays["pad_normal"],
+                        arrays["grip_wrench"])  # fmt: skip
+    out["filter"] = FILTER_KNOTS
+    return out
+
+
+def trial_force(meta: dict, arrays: dict[str, np.ndarray]) -> dict | None:
+    """A committed trial's force summary as it should be reported: the stored one when it is
+    marked or was sampled with the carried filter (then marked), recomputed from the arrays
+    when it predates that filter; None for a record without force (format 1)."""
+    stored = meta.get("force")
+    if stored is None or "internal_force" not in arrays:
+        return stored
+    if stored.get("filter"):
+        return stored
+    if predates_carried_filter(arrays):
+        return recompute_force(arrays)
+    return {**stored, "filter": FILTER_CARRIED}
 
 
 def run_force(trials: Sequence[dict]) -> dict:
@@ -150,7 +212,9 @@ def run_force(trials: Sequence[dict]) -> dict:
     (weighted by held knots), the largest peak, and the distribution over trials."""
     trials = [t for t in trials if t and t.get("n_knots")]
     n = np.array([t["n_knots"] for t in trials], dtype=np.float64)
-    out: dict = {"n_trials": len(trials), "n_knots": int(n.sum())}
+    filters = sorted({t.get("filter") or "unmarked" for t in trials})
+    mark = ", ".join(filters) if len(filters) < 2 else "mixed: " + ", ".join(filters)
+    out: dict = {"n_trials": len(trials), "n_knots": int(n.sum()), "filter": mark or None}
     for k in (*SUMMARY_MEAN, "pad_normal_mean", "net_mean"):
         v = np.array([t[k] if t[k] is not None else np.nan for t in trials], dtype=np.float64)
         m = np.isfinite(v)

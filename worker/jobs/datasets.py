@@ -283,5 +283,17 @@ def run_perturb_dataset(ctx: JobContext, params: PerturbDatasetParams) -> dict[s
     report = {"eta": params.eta, "retried": retried, "dropped": dropped,
               "skipped_unsuccessful_sources": skipped,
               "regenerations": attempts_total}  # fmt: skip
+    if store.n_episodes == 0:  # a "success" with nothing in it says so (the pages show it)
+        tries = params.max_retries + 1 if params.eta > 0 else 1
+        why = [f"{len(dropped)} dropped after {tries} tries each"] if dropped else []
+        why += [f"{len(skipped)} skipped (not successful demonstrations)"] if skipped else []
+        hint = (
+            f"; try a smaller eta than {params.eta} or a firmer world "
+            f"(this one grips with {world.grip_force_n:g} N)"
+            if dropped
+            else ""
+        )
+        report["warning"] = f"0 episodes kept of {n} source episodes: {', '.join(why)}{hint}"
     stats = finalize_stats(ctx, dataset_id, store, {"perturbation": report})
-    return {"dataset_id": dataset_id, "episodes": store.n_episodes, "stats": stats}
+    out = {"dataset_id": dataset_id, "episodes": store.n_episodes, "stats": stats}
+    return {**out, "warning": report["warning"]} if "warning" in report else out

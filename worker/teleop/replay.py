@@ -7,7 +7,9 @@ tool paths (FK of the recorded joints) are drawn; for episodes the transport seg
 engaged) is coloured by the commanded relative-transform error. For evaluation trials
 (worker/evaluation/record.py) every predicted action chunk is drawn as the two grippers' paths
 (FK of the predicted joints at the knot points) coloured by that knot's constraint error, and
-the chunk in force at the current step is highlighted.
+the chunk in force at the current step is highlighted. A hardware session's LCM log replays
+the arms as measured (`session_replay_data`: joints and finger separations decoded with the
+generated Drake types); no box, since nothing on the bus observes it.
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ from worker.robot.geometry import pose_error
 from worker.robot.kinematics import X_LR_batch, fk_world_batch
 from worker.sim import gripper
 from worker.sim.scene import ARM_JOINTS, FINGER_JOINTS, Scene
+from worker.teleop.force_overlay import ForceOverlay
 from worker.teleop.scene_mirror import SceneMirror
 
 SPEEDS = ("0.25", "0.5", "1", "2", "4")
@@ -34,15 +37,39 @@ def trial_replay_data(arrays: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
     out = {
         OBS_JOINTS: np.asarray(arrays["joints"], dtype=float),
         OBS_PREV_GRIP: cmd[:, 14:16],
-        OBS_BOX_POSE: np.asarray(arrays["box_pose"], dtype=float),
         ACTIONS: cmd,
     }
+    if "box_pose" in arrays:  # a hardware trial has none
+        out[OBS_BOX_POSE] = np.asarray(arrays["box_pose"], dtype=float)
     if "opening" in arrays:  # opening = 2 x the finger joint value
         out["fingers"] = np.repeat(np.asarray(arrays["opening"], dtype=float)[:, :, None] / 2, 2, 2)
-    for k in ("chunks", "chunk_t", "chunk_pos_cm", "t"):
+    for k in ("chunks", "chunk_t", "chunk_pos_cm", "t", "internal_force"):
         if k in arrays:
             out[k] = np.asarray(arrays[k])
     return out
+
+
+def session_replay_data(trajectory: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """A session log's measured trajectory (`session_log.measured_trajectory`) in the replay's
+    terms: joints, and each finger joint at half the measured separation."""
+    sep_m = np.asarray(trajectory["separation_mm"], dtype=float) * 1e-3
+    return {
+        OBS_JOINTS: np.asarray(trajectory["joints"], dtype=float),
+        "fingers": np.repeat(sep_m[:, :, None] / 2, 2, axis=2),
+    }
+
+
+def place_arms(scene: Scene, q14: np.ndarray, grip: np.ndarray,
+               fingers: np.ndarray | None = None) -> None:  # fmt: skip
+    """Set both arms' joints kinematically; fingers (2, 2) joint values, else from the grip
+    commands (0 open .. 1 closed)."""
+    c = scene.client
+    for a, arm in enumerate(scene.arms):
+        for j in ARM_JOINTS:
+            c.resetJointState(arm, j, float(q14[7 * a + j]))
+        opening = gripper.FINGER_TRAVEL * (1.0 - float(np.clip(grip[a], 0, 1)))
+        for i, j in enumerate(FINGER_JOINTS):
+            c.resetJointState(arm, j, float(fingers[a, i]) if fingers is not None else opening)
 
 
 def error_colours(pos_err: np.ndarray, scale: float = 0.01) -> np.ndarray:
@@ -62,6 +89,10 @@ class EpisodeReplay:
         self.scene = Scene()
         s = self.scene
         self.mirror = SceneMirror(s.client, server, [s.table, s.shelf, s.box, *s.arms])
+        if OBS_BOX_POSE not in data:  # nothing observed the box (the real arms): not drawn
+            for (body, _), frame in self.mirror.frames.items():
+                if body == s.box:
+                    frame.visible = False
         self._draw_paths(data)
         self.chunk_paths = self._draw_chunks(data) if "chunks" in data else None
         gui = server.gui
@@ -71,6 +102,10 @@ class EpisodeReplay:
         self.play = gui.add_checkbox("Playing", False)
         self.speed = gui.add_dropdown("Speed", SPEEDS, initial_value="1")
         self.time_md = gui.add_markdown("t = 0.00 s")
+        self.force = (  # a trial's internal force: the box tinted by it (force_overlay.py)
+            ForceOverlay(server, f"{self.mirror.root}/b{s.box}/l0", data["internal_force"])
+            if "internal_force" in data else None
+        )  # fmt: skip
         self.cams = [k for k in sorted(data) if k.startswith("cam_") and data[k].ndim == 4]
         self.images = {k: gui.add_image(data[k][0], label=k) for k in self.cams}
         self._shown = -1
@@ -129,16 +164,8 @@ class EpisodeReplay:
         """Place robots, fingers and box at step k and send it."""
         k = int(min(max(k, 0), self.T - 1))
         c, s, d = self.scene.client, self.scene, self.data
-        q = d[OBS_JOINTS][k]
         grip = d[OBS_PREV_GRIP][k] if OBS_PREV_GRIP in d else np.zeros(2)
-        for a, arm in enumerate(s.arms):
-            for j in ARM_JOINTS:
-                c.resetJointState(arm, j, float(q[7 * a + j]))
-            opening = gripper.FINGER_TRAVEL * (1.0 - float(np.clip(grip[a], 0, 1)))
-            for i, j in enumerate(FINGER_JOINTS):
-                c.resetJointState(
-                    arm, j, float(d["fingers"][k, a, i]) if "fingers" in d else opening
-                )
+        place_arms(s, d[OBS_JOINTS][k], grip, d["fingers"][k] if "fingers" in d else None)
         if OBS_BOX_POSE in d:
             b = d[OBS_BOX_POSE][k]
             c.resetBasePositionAndOrientation(s.box, tuple(b[:3]), tuple(b[3:]))
@@ -151,6 +178,8 @@ class EpisodeReplay:
         for name, h in self.images.items():
             h.image = d[name][k]
         self.time_md.content = f"t = {k / self.hz:.2f} s · step {k}/{self.T - 1}"
+        if self.force is not None:
+            self.force.show(k)
         self._shown = k
 
     @property

@@ -1,4 +1,5 @@
-// Curvature analysis of an evaluation run: scatter, per-outcome KDEs with JS, tables.
+// Curvature analysis of an evaluation run: scatter, per-outcome KDEs with JS, tables. A run
+// with no held knot points, or without two comparable outcome groups, says so in words.
 "use strict";
 
 function fmtNum(x, d = 3) { return x === null || x === undefined ? "—" : Number(x).toFixed(d); }
@@ -7,9 +8,23 @@ function fmtP(p) { return p === null || p === undefined ? "—" : (p < 1e-4 ? p.
 function coefCell(c) { return c ? `${fmtNum(c.statistic)} (${fmtP(c.pvalue)})` : "—"; }
 function ciCell(b) { return b ? `[${fmtNum(b.low)}, ${fmtNum(b.high)}]` : "—"; }
 
+// Why the JS divergence of one statistic is undefined, in words.
+function jsUndefined(d, label) {
+  const g = d.group_sizes || {};
+  const sizes = `I ${g.I || 0}, II ${g.II || 0}, III ${g.III || 0}`;
+  return `No JS divergence of the ${label} curvature: it compares the outcome groups I, II and III, `
+    + `and this run has no comparable groups (rollouts with held knots per group: ${sizes})`
+    + (d.reason ? ` — ${d.reason}.` : ".");
+}
+
 function drawAnalysis(a) {
-  const cp = a.correlation.pos_err, cr = a.correlation.rot_err;
-  Plotly.newPlot("scatter-pos", [
+  const empty = { pearson: {}, spearman: {}, bootstrap: {}, n_rollouts: 0 };
+  const cp = (a.correlation || {}).pos_err || empty, cr = (a.correlation || {}).rot_err || empty;
+  cp.pearson = cp.pearson || {}; cp.spearman = cp.spearman || {}; cr.pearson = cr.pearson || {}; cr.spearman = cr.spearman || {};
+  const sc = a.scatter || {};
+  if (!a.n_pairs || !(sc.K || []).length) {
+    sayInstead("scatter-pos", `No error–curvature scatter: the run has no knot points predicted while both grippers held the box (${a.n_rollouts} rollouts).`);
+  } else Plotly.newPlot("scatter-pos", [
     { x: a.scatter.K, y: a.scatter.pos_cm, mode: "markers", type: "scattergl", name: "position (cm)",
       marker: { size: 3, opacity: 0.4, color: "#2f6fdf" } },
     { x: a.scatter.K, y: a.scatter.rot_deg, mode: "markers", type: "scattergl", name: "orientation (deg)",
@@ -22,22 +37,23 @@ function drawAnalysis(a) {
   }, { responsive: true });
   const colors = { I: "#2e9e4f", II: "#e0b020", III: "#e8812b" };
   for (const [stat, el, label] of [["K_mean", "kde-mean", "mean"], ["K_max", "kde-max", "max"]]) {
-    const d = a.divergence[stat];
-    const traces = d.curves ? ["I", "II", "III"].map((o) => ({ x: d.curves.x, y: d.curves[o], mode: "lines",
-      name: `${o} (n=${d.group_sizes[o]})`, line: { color: colors[o] } })) : [];
-    const js = d.js === null || d.js === undefined ? "undefined" : `${fmtNum(d.js, 4)} nats, p=${fmtP(d.pvalue)}`;
+    const d = (a.divergence || {})[stat] || {};
+    if (d.js === null || d.js === undefined || !d.curves) { sayInstead(el, jsUndefined(d, label)); continue; }
+    const traces = ["I", "II", "III"].map((o) => ({ x: d.curves.x, y: d.curves[o], mode: "lines",
+      name: `${o} (n=${d.group_sizes[o]})`, line: { color: colors[o] } }));
+    const js = `${fmtNum(d.js, 4)} nats, p=${fmtP(d.pvalue)}`;
     Plotly.newPlot(el, traces, { title: { text: `${label} curvature per rollout — JS ${js}`, font: { size: 12 } },
       xaxis: { title: { text: `rollout ${label} K` } }, yaxis: { title: { text: "density" } },
       margin: { t: 40, r: 20, l: 50, b: 50 } }, { responsive: true });
   }
   document.querySelector("#analysis-table tbody").innerHTML = [["position", cp], ["orientation", cr]].map(([n, c]) =>
-    `<tr><td>${n}</td><td>${coefCell(c.pearson)}</td><td>${ciCell(c.bootstrap.pearson)}</td><td>${coefCell(c.spearman)}</td><td>${ciCell(c.bootstrap.spearman)}</td><td>${a.n_pairs}</td><td>${c.n_rollouts}</td></tr>`).join("");
+    `<tr><td>${n}</td><td>${coefCell(c.pearson)}</td><td>${ciCell((c.bootstrap || {}).pearson)}</td><td>${coefCell(c.spearman)}</td><td>${ciCell((c.bootstrap || {}).spearman)}</td><td>${a.n_pairs}</td><td>${c.n_rollouts}</td></tr>`).join("");
   document.querySelector("#js-table tbody").innerHTML = ["K_mean", "K_max"].map((k) => {
-    const d = a.divergence[k], g = d.group_sizes || {};
+    const d = (a.divergence || {})[k] || {}, g = d.group_sizes || {};
     return `<tr><td>${k}</td><td>${fmtNum(d.js, 4)}</td><td>${fmtP(d.pvalue)}</td><td>${d.integration_error === undefined ? "—" : Number(d.integration_error).toExponential(1)}</td><td>${g.I || 0}/${g.II || 0}/${g.III || 0}</td></tr>`;
   }).join("");
   document.getElementById("analysis-body").hidden = false;
-  document.getElementById("analysis-status").textContent = `${a.n_rollouts} rollouts, ${a.n_pairs} held knot points (KDE scale: ${a.divergence.K_mean.scale}).`;
+  document.getElementById("analysis-status").textContent = `${a.n_rollouts} rollouts, ${a.n_pairs} held knot points (KDE scale: ${((a.divergence || {}).K_mean || {}).scale || "—"}).`;
 }
 
 // The run page's curvature panel: draw the stored analysis; the button runs one and draws it.

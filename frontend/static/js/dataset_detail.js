@@ -1,5 +1,46 @@
-// Dataset page: edit labels, create subset views, plot joints and constraint error per episode.
+// Dataset page: edit labels, create subset views, plot joints and constraint error per episode,
+// export the dataset (LeRobot v3 zip) or one episode's cameras (MP4) and link what the jobs wrote.
 "use strict";
+
+const artifactUrl = (jobId, download) => `/api/jobs/${jobId}/artifact${download ? "?download=true" : ""}`;
+
+// One line per finished LeRobot export of this dataset: a download link and what it holds.
+function listExport(job) {
+  const list = document.getElementById("export-list");
+  if (list.querySelector(`[data-job-id="${job.id}"]`)) return;
+  const r = job.result || {};
+  const li = document.createElement("li");
+  li.dataset.jobId = String(job.id);
+  const a = document.createElement("a");
+  a.href = artifactUrl(job.id, true);
+  a.className = "export-download";
+  a.textContent = (r.artifact || "").split("/").pop() || `export ${job.id}`;
+  li.append(a, ` — LeRobot v3, ${r.episodes} episodes, ${r.frames} frames`
+    + `${r.video_codec ? `, ${r.cameras.length} camera video(s) (${r.video_codec})` : ", no video"}`
+    + `, ${(r.bytes / 1e6).toFixed(2)} MB (job ${job.id})`);
+  list.prepend(li);
+}
+
+function showEpisodeVideo(job) {
+  const box = document.getElementById("episode-video");
+  const r = job.result || {};
+  document.getElementById("episode-video-title").textContent =
+    `Episode ${r.episode_index}: ${r.cameras.join(", ")} (${r.frames} frames) `;
+  const a = document.createElement("a");
+  a.href = artifactUrl(job.id, true);
+  a.className = "video-download";
+  a.textContent = "download MP4";
+  document.getElementById("episode-video-title").append(a);
+  document.getElementById("episode-video-player").src = artifactUrl(job.id, false);
+  box.hidden = false;
+}
+
+async function loadExports(datasetId) {
+  try {
+    const list = await api("GET", "/api/jobs?kind=export_lerobot&state=succeeded&limit=1000");
+    list.jobs.filter((j) => Number(j.params.dataset_id) === Number(datasetId)).reverse().forEach(listExport);
+  } catch (err) { showNotice(`Could not list exports: ${err.message}`); }
+}
 
 async function saveLabels(row) {
   const id = row.getAttribute("data-episode-id");
@@ -59,7 +100,23 @@ document.addEventListener("DOMContentLoaded", () => {
     if (!row) return;
     if (ev.target.classList.contains("lbl-save")) saveLabels(row);
     if (ev.target.classList.contains("show-plot")) plotEpisode(row.getAttribute("data-episode-id"));
+    if (ev.target.classList.contains("export-mp4")) exportVideo(row.getAttribute("data-episode-id"));
   });
+
+  const exportBody = document.getElementById("export-jobs-body");
+  async function exportVideo(episodeId) {
+    const job = await launchJob("export_episode_video", { episode_id: Number(episodeId) });
+    if (job) watchInTable(exportBody, job, { onDone: (j) => { if (j.state === "succeeded") showEpisodeVideo(j); } });
+  }
+  document.getElementById("lerobot-form").addEventListener("submit", async (ev) => {
+    ev.preventDefault();
+    const codec = document.getElementById("lerobot-codec");
+    const params = { dataset_id: Number(datasetId) };
+    if (codec) params.video_codec = codec.value;
+    const job = await launchJob("export_lerobot", params);
+    if (job) watchInTable(exportBody, job, { onDone: (j) => { if (j.state === "succeeded") listExport(j); } });
+  });
+  loadExports(datasetId);
 
   document.getElementById("subset-form").addEventListener("submit", async (ev) => {
     ev.preventDefault();

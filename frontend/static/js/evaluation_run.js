@@ -1,4 +1,5 @@
-// Evaluation run page: outcome bar, error row and histograms, the curvature panel.
+// Evaluation run page: outcome bar, error row and histograms, the curvature panel, and one
+// trial's time series when its row's "plot" is chosen.
 "use strict";
 
 document.addEventListener("DOMContentLoaded", async () => {
@@ -7,4 +8,10 @@ document.addEventListener("DOMContentLoaded", async () => {
   catch (err) { showNotice(err.message); return; }
   showRunPlots([run], "success-bar", "#error-table tbody");
   analysisPanel(run);
+  for (const a of document.querySelectorAll("#trials-table .plot-link")) {
+    a.addEventListener("click", async () => {
+      try { await showTrial(run.id, a.dataset.index); }
+      catch (err) { showNotice(err.message); }
+    });
+  }
 });

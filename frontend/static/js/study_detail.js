@@ -15,8 +15,15 @@ function fmt(x, digits = 3) { return x === null || x === undefined ? "—" : Num
 function interval(w) { return `[${fmt((w || {}).low)}, ${fmt((w || {}).high)}]`; }
 function rate(c, key) { return `${fmt(c[`${key}_rate`])} ${interval(c[`${key}_wilson`])}`; }
 function dist(d) { return `${fmt(d.mean)} ± ${fmt(d.std)} (${fmt(d.median)})`; }
-function cellKey(c) { return `${c.size}/${c.level}/s${c.train_seed}`; }
-function cellHead(c) { return `<td>${c.size}</td><td>${escapeHtml(c.level)}</td><td>${c.train_seed}</td>`; }
+function cellKey(c) { return c.key || `${c.size}/${c.level}/s${c.train_seed}`; }
+function cellHead(c) {
+  return `<td>${c.size}</td><td>${escapeHtml(c.level)}</td><td>${c.train_seed}</td><td>${escapeHtml(c.execution || "plain")}</td>`;
+}
+// |f_int| (N): the carry mean; the median / max of the per-trial peaks.
+function force(c) {
+  const f = c.force || {};
+  return f.n_knots ? `${fmt(f.mean, 2)}; ${fmt(f.peak_median, 1)} / ${fmt(f.peak_max, 1)}` : "—";
+}
 function rows(list, render) { return list.map((x) => `<tr>${render(x)}</tr>`).join(""); }
 
 function showStage(td, state, href, label) {
@@ -88,7 +95,8 @@ function showTables(report) {
     + `<td>${fmt(v.rot_err_deg)} ± ${fmt(v.rot_err_deg_std)}</td>`
     + `<td>${fmt(v.measured_pos_err_cm)}</td><td>${fmt(v.measured_rot_err_deg)}</td>`);
   document.querySelector("#table2 tbody").innerHTML = rows(done.filter((c) => c.knot_pos_cm),
-    (c) => cellHead(c) + `<td>${dist(c.knot_pos_cm)}</td><td>${dist(c.knot_rot_deg)}</td>`);
+    (c) => cellHead(c) + `<td>${rate(c, "binary_success")}</td><td>${dist(c.knot_pos_cm)}</td><td>${dist(c.knot_rot_deg)}</td>`
+      + `<td>${fmt((c.command_pos_cm || {}).mean, 4)} / ${fmt((c.command_pos_cm || {}).max)}</td><td class="force">${force(c)}</td>`);
   const corr = (c, k) => { const v = c.curvature[k] || {}; return `<td>${fmt(v.statistic)} ${interval(v)}</td>`; };
   const js = (c, k) => { const v = c.curvature[k] || {}; return `<td>${fmt(v.js, 4)} (${fmt(v.pvalue)})</td>`; };
   const analysed = done.filter((c) => c.curvature && Object.keys(c.curvature).length);
@@ -98,7 +106,7 @@ function showTables(report) {
   const pooled = report.pooled_correlation;
   const spread = (k) => { const s = pooled[k] || {}; return `<td>${s.n ? `${fmt(s.mean)} ± ${fmt(s.std)}` : "—"}</td>`; };
   document.querySelector("#curv-table tfoot").innerHTML = pooled.n_policies
-    ? `<tr class="summary-row"><th colspan="3">mean ± std, ${pooled.n_policies} policies</th>`
+    ? `<tr class="summary-row"><th colspan="4">mean ± std, ${pooled.n_policies} policies${report.executions.length > 1 ? ` (${escapeHtml(report.executions[0])})` : ""}</th>`
       + ["pos_err.pearson", "pos_err.spearman", "rot_err.pearson", "rot_err.spearman", "js.K_mean", "js.K_max"].map(spread).join("")
       + "</tr>" : "";
   showGlm(report.glm);
