@@ -104,6 +104,7 @@ def test_study_pages_show_state_grid_links_and_the_chart(live_app, settings):
         assert f'href="/datasets/{ids[f"level/{lv}"]}"' in html  # the level's dataset
         assert f'href="/training/{ids[f"train/2/{lv}/s0"]}"' in html
         assert f'href="/evaluation/{ids[f"evaluate/2/{lv}/s0"]}"' in html
+    assert f'href="/datasets/{ids["source"]}"' in html  # the generated source dataset
     assert "<th>analyse</th>" not in html  # analysis off: no stage column
     assert httpx.get(f"{url}/studies/{sid + 1}").status_code == 404
 

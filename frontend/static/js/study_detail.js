@@ -53,7 +53,7 @@ function showGrid(status) {
     if (!tr) continue;
     showStage(tr.querySelector(".stage"), st, null, "");
     const link = tr.querySelector(".level-link");
-    const ds = status.levels[node.replace(/^level\//, "")];
+    const ds = node === "source" ? status.source_dataset_id : status.levels[node.replace(/^level\//, "")];
     if (link && ds) { link.hidden = false; link.href = `/datasets/${ds}`; link.textContent = `dataset ${ds}`; }
   }
   for (const c of status.cells) {
