@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import os
 import shutil
+import signal
 import subprocess
 import sys
 import tempfile
@@ -233,6 +234,9 @@ def main(argv: list[str]) -> int:
     if len(argv) < 3 or argv[:2] != ["run", "--"]:
         print("usage: python -m tests.pg run -- CMD [ARGS...]", file=sys.stderr)
         return 2
+    # SIGTERM (e.g. from `timeout`) unwinds through running_server's cleanup instead of leaving
+    # the server behind; the command gets the same signal from the terminal or timeout's group.
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
     with running_server() as server:
         print(f"PostgreSQL on 127.0.0.1:{server.port} ({server.bin_dir})", flush=True)
         env = {**os.environ, TEST_DB_ENV: server.url()}
