@@ -57,7 +57,7 @@ def test_calls_errors_and_estop_cross_the_process(tmp_path: Path) -> None:
         robot.apply(robot.command, 0.05)
         np.testing.assert_allclose(robot.observe()["box_pose"][:2], [box.x, box.y], atol=1e-3)
         jump = robot.command
-        jump[2] += 0.5
+        jump[2] += 0.8
         with pytest.raises(TargetJumpError):  # raised in the child, re-raised here
             robot.apply(jump, 0.01)
         robot.estop("test")

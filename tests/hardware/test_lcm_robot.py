@@ -91,7 +91,7 @@ def test_steps_limited_by_velocity_and_joint_limits(make_cell) -> None:
 def test_target_jump_rejected(robot, cell) -> None:
     probe = _listen(cell)
     target = robot.command
-    target[3] += 0.3
+    target[3] += 0.6
     with pytest.raises(TargetJumpError, match="joint 3"):
         robot.apply(target, 0.1)
     time.sleep(0.05)

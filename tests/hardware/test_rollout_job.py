@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from tests.hardware.conftest import RT_PRIORITY
+from worker.hardware import protocol as proto
 from worker.hardware import session_log
 
 
@@ -51,10 +52,20 @@ def test_rollout_records_an_unlabelled_hardware_run(queue, settings) -> None:
     u, q = session_log.paired_commands(log)
     u0, u1 = m["lcm_window_utime"]
     sent = {tuple(r) for r in q[(u > u0) & (u <= u1)]}
-    # A knot the connector had to spread over more cycles (a step past the iiwa 14 velocity
-    # limits) reaches the wire later; the stream still ends on the policy's last command.
-    on_wire = [tuple(r[:14]) in sent for r in rec.arrays["command"][1:]]
-    assert on_wire[-1] and sum(on_wire) >= 0.75 * len(on_wire)
+    # A command whose 5 ms knots stay inside the iiwa 14 velocity limits, starting from a
+    # command that was reached, goes on the wire bit for bit, however the caller's timing falls
+    # (idle cycles only hold a reached command). One past the limits is spread over more cycles
+    # and may be reached later or not at all; the stream still ends on the last command.
+    commands = rec.arrays["command"][:, :14]
+    step_max = np.tile(proto.V_MAX, 2) * proto.IIWA_PERIOD
+    n_knots = round(0.1 / proto.IIWA_PERIOD)
+    ratio = np.max(np.abs(np.diff(commands, axis=0)) / n_knots / step_max, axis=1)
+    on_wire = [True] + [tuple(r) in sent for r in commands[1:]]  # the trial starts settled
+    within = ratio <= 1.0 - 1e-9
+    assert within.sum() >= len(within) // 2  # the implication below is not vacuous
+    for i in np.flatnonzero(within):
+        assert on_wire[i + 1] or not on_wire[i], (i, ratio.round(2), on_wire)
+    assert on_wire[-1]
     assert result["log_check"]["arms"]["_LEFT"]["max_step_ratio"] <= 1.0 + 1e-9
     # The session's log replays in the viewer: measured joints at 50 Hz over the session.
     from worker.jobs.teleop import load_session_log

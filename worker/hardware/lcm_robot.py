@@ -81,7 +81,11 @@ class LcmRobotConfig:
     max_status_latency: float | None = 0.05
     wsg_status_timeout: float = 0.25  # five WSG periods
     velocity_scale: float = 1.0  # fraction of the iiwa 14 limits a step may use, (0, 1]
-    max_target_jump: float = 0.25  # between consecutive targets given to `apply`
+    # Between consecutive targets given to `apply`: a guard against branch flips and garbage
+    # (an IK branch flip moves a joint by ~1 rad or more), not a speed limit (the step scaling
+    # is). The scripted demonstrator's wrists move up to ~0.27 rad per 0.1 s policy tick, so a
+    # bound at the velocity limit (0.236 rad per 0.1 s on joint 7) refused legitimate replays.
+    max_target_jump: float = 0.5
     start_tolerance: float = 0.05  # measured vs episode start
     hold_tolerance: float = 1e-6  # e-stop: stop commanding once this close to the hold pose
     wsg_force_n: float = proto.WSG_FORCE_DEFAULT_N
