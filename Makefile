@@ -2,24 +2,33 @@
 PY      ?= python3
 VENV    := .venv
 BIN     := $(VENV)/bin
+BASE    := $(VENV)/.installed-base
 STAMP   := $(VENV)/.installed
 PYTEST_ARGS ?=
 
 .PHONY: run test test-postgres test-slow test-all fuzz bench lint format migrate clean-venv lcmtypes
 
-$(STAMP): pyproject.toml
+# What `make run` needs: the app, its workers and the hardware connector's LCM; neither Ray nor
+# PostgreSQL (optional extras, docs/SCALE.md).
+$(BASE): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
 	# The CPU build of torch (docs/pitfalls.md: a plain `torch` pulls a multi-GB CUDA build).
 	$(BIN)/pip install --quiet torch==2.13.0
-	$(BIN)/pip install --quiet -e '.[dev,postgres,ray]'
+	$(BIN)/pip install --quiet -e '.[hardware]'
+	touch $(BASE)
+
+# The test environment adds the dev tools and the optional extras, so the PostgreSQL and Ray
+# tests run on a fresh machine.
+$(STAMP): $(BASE)
+	$(BIN)/pip install --quiet -e '.[dev,hardware,postgres,ray]'
 	touch $(STAMP)
 
 ## Start the app and one worker with embedded defaults (SQLite in ./var, 127.0.0.1:8000).
-run: $(STAMP)
+run: $(BASE)
 	$(BIN)/python -m app serve --workers $${CLAB_WORKERS:-1}
 
-migrate: $(STAMP)
+migrate: $(BASE)
 	$(BIN)/python -m app migrate
 
 ## The whole default suite (unit, integration, browser e2e); slow tests are `make test-slow`.
