@@ -64,22 +64,24 @@ def test_teleop_job_deadman_and_cancel(queue, settings) -> None:
         holder = threading.Thread(target=hold, daemon=True)
         holder.start()
         wait_until(lambda: queue.get(job.id).live.get("enabled"), timeout=20, what="enabled")
-        # The operator drags the left gripper 20 cm up: at 0.5 m/s the arm is still on its way
-        # when the button is let go, so the lapse is what stops it.
+        # The operator drags the left gripper 35 cm up: at 0.5 m/s the arm is still on its way
+        # when the window lapses, so the lapse is what stops it.
         X = fk_world(np.asarray(Q_HOME * 2))[0]
-        client.drag_gizmo("/target_left", wxyz_of(X), X[:3, 3] + [0.0, 0.0, 0.2])
+        client.drag_gizmo("/target_left", wxyz_of(X), X[:3, 3] + [0.0, 0.0, 0.35])
         wait_until(lambda: queue.get(job.id).live["time"] > t_cmd, timeout=20,
                    what="commands while enabled")  # fmt: skip
         stop.set()
         holder.join()
         wait_until(lambda: not queue.get(job.id).live.get("enabled"), timeout=20,
                    what="the enable lapsing")  # fmt: skip
+        t_lapse_seen = time.time()
         t_cmd = queue.get(job.id).live["time"]
         time.sleep(0.5)
         live = queue.get(job.id).live
         assert live["time"] == t_cmd and live["holds"] > 0 and live["estop"] is None
     finally:
         client.close()
+        t_cancel = time.time()  # the session's end moves the arms to their measured pose
         queue.cancel(job.id)
         thread.join(60)
     assert not thread.is_alive()
@@ -89,7 +91,10 @@ def test_teleop_job_deadman_and_cancel(queue, settings) -> None:
     s = log.stream("IIWA_COMMAND_LEFT")
     q = np.asarray([m.joint_position for m in s.messages])
     t = np.asarray(s.t_log) * 1e-6
-    changed = np.flatnonzero(np.any(np.diff(q, axis=0) != 0, axis=1))
-    assert len(changed) and t[changed[-1] + 1] > last_hold[0]  # it moved until after the last
-    print(f"dead-man: last new command {1e3 * (t[changed[-1] + 1] - last_hold[0]):.0f} ms "
+    t_new = t[1:][np.any(np.diff(q, axis=0) != 0, axis=1)]  # when a command differed
+    t_new = t_new[t_new < t_cancel]
+    assert len(t_new) and t_new[-1] > last_hold[0]  # it moved until after the last hold
+    # Nothing new went on the wire once the worker had reported the lapse.
+    assert t_new[-1] < t_lapse_seen, (t_new[-1], t_lapse_seen)
+    print(f"dead-man: last new command {1e3 * (t_new[-1] - last_hold[0]):.0f} ms "
           f"after the last hold message (deadman_ms 500)")  # fmt: skip
