@@ -3,6 +3,7 @@ worker processes. Everything listens on 127.0.0.1 and stops by itself."""
 
 from __future__ import annotations
 
+import json
 import os
 import socket
 import subprocess
@@ -122,6 +123,43 @@ def worker_env(data_dir: Path, **extra: str) -> dict[str, str]:
         **extra,
     )
     return env
+
+
+def serving(url: str) -> bool:
+    """The app at `url` answers its health check (False while it starts)."""
+    import httpx
+
+    try:
+        return httpx.get(f"{url}/api/health", timeout=1).status_code == 200
+    except httpx.HTTPError:
+        return False
+
+
+def worker_cli(data_dir: Path, *args: str) -> subprocess.CompletedProcess:
+    """`python -m worker ARGS` against `data_dir`, as a user would run it."""
+    return subprocess.run(
+        [sys.executable, "-m", "worker", *args],
+        cwd=REPO, env=worker_env(data_dir), capture_output=True, text=True, timeout=600,
+    )  # fmt: skip
+
+
+def json_out(text: str) -> dict:
+    """A command's JSON result (pybullet prints its build banner to stdout first)."""
+    return json.loads(text[text.index("{") :])
+
+
+def add_rows(db_url: str, *rows) -> list[int]:  # noqa: ANN002 - ORM rows
+    """Insert ORM rows the API cannot make cheaply; their ids, in order."""
+    from control.db import make_engine, make_session_factory, session_scope
+
+    engine = make_engine(db_url)
+    with session_scope(make_session_factory(engine)) as s:
+        for r in rows:
+            s.add(r)
+            s.flush()
+        ids = [r.id for r in rows]
+    engine.dispose()
+    return ids
 
 
 class WorkerProcs:

@@ -38,7 +38,9 @@ def test_teleop_session_lock_record_and_replay(system, browser_page):
         "() => /rec [1-9]/.test(document.querySelector('#teleop-status').textContent)",
         timeout=30_000,
     )
-    view.get_by_label("Transform lock").check()
+    # click, not check(): viser's checkbox shows the server's value, so under load it may not
+    # have flipped yet when Playwright's check() looks; the status line below is what counts
+    view.get_by_label("Transform lock").click()
     page.wait_for_function(
         "() => document.querySelector('#teleop-status').textContent.includes('locked (left')",
         timeout=30_000,

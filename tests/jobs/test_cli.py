@@ -3,33 +3,21 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 
-from tests.conftest import REPO, worker_env
-
-
-def _cli(data_dir, *args: str) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "worker", *args],
-        cwd=REPO, env=worker_env(data_dir), capture_output=True, text=True, timeout=600,
-    )  # fmt: skip
-
-
-def _json_out(text: str) -> dict:
-    """The command's JSON result (pybullet prints its build banner to stdout first)."""
-    return json.loads(text[text.index("{") :])
+from tests.conftest import json_out, worker_cli
 
 
 def test_generate_inline_then_curvature_along_the_episode(settings):
-    r = _cli(settings.data_dir, "datasets", "generate", "--name", "cli", "--n", "1", "--inline")
+    r = worker_cli(
+        settings.data_dir, "datasets", "generate", "--name", "cli", "--n", "1", "--inline"
+    )
     assert r.returncode == 0, r.stderr
-    result = _json_out(r.stdout)
+    result = json_out(r.stdout)
     assert result["episodes"] == 1
     ds = result["dataset_id"]
-    c = _cli(settings.data_dir, "curvature", "--dataset", str(ds), "--episode", "0")
+    c = worker_cli(settings.data_dir, "curvature", "--dataset", str(ds), "--episode", "0")
     assert c.returncode == 0, c.stderr
-    out = _json_out(c.stdout)
+    out = json_out(c.stdout)
     assert out["locked"] > 10 and out["K_mean_locked"] > 0
     summary = settings.data_dir / f"datasets/job_{1:06d}/store.zarr/artifacts/000000/summary.json"
     plotted = json.loads(summary.read_text())
@@ -37,12 +25,12 @@ def test_generate_inline_then_curvature_along_the_episode(settings):
 
 
 def test_cli_bad_input_names_the_field(settings):
-    r = _cli(settings.data_dir, "datasets", "generate", "--name", "x", "--n", "0")
+    r = worker_cli(settings.data_dir, "datasets", "generate", "--name", "x", "--n", "0")
     assert r.returncode == 2 and "n_episodes" in r.stderr
-    r = _cli(settings.data_dir, "datasets", "perturb", "--source", "9", "--name", "p",
+    r = worker_cli(settings.data_dir, "datasets", "perturb", "--source", "9", "--name", "p",
              "--eta", "0.001")  # fmt: skip
     assert r.returncode == 2 and "source_dataset_id" in r.stderr
-    r = _cli(settings.data_dir, "train", "--dataset", "1", "--set", "train.nope=3")
+    r = worker_cli(settings.data_dir, "train", "--dataset", "1", "--set", "train.nope=3")
     assert r.returncode == 2 and "train.nope" in r.stderr
-    r = _cli(settings.data_dir, "curvature", "--dataset", "4", "--episode", "0")
+    r = worker_cli(settings.data_dir, "curvature", "--dataset", "4", "--episode", "0")
     assert r.returncode == 2 and "dataset 4" in r.stderr
