@@ -21,14 +21,16 @@ from app.errors import problem, responses
 from app.schemas import (
     DatasetDetail,
     DatasetPublic,
+    EpisodeFramesPublic,
     EpisodeLabels,
     EpisodePublic,
     SubsetCreate,
 )
 from control.datasets import choose_subset, make_subset, store_index
 from control.db import ROW_ID_MAX
+from control.frames import FrameError, encode_png, episode_frames, read_frame
 from control.job_kinds import JOB_KINDS
-from control.models import Dataset, Episode, Job, Policy, Study
+from control.models import Dataset, Episode, Job, Policy, Study, listed
 from control.queue import ACTIVE_STATES, FAILED_KEY, dataset_name_taken
 
 router = APIRouter(prefix="/api", tags=["datasets"])
@@ -58,8 +60,11 @@ def dataset_public(session: SessionDep, ds: Dataset) -> DatasetPublic:
 
 
 @router.get("/datasets", response_model=list[DatasetPublic])
-def list_datasets(session: SessionDep) -> list[DatasetPublic]:
-    rows = session.scalars(select(Dataset).order_by(Dataset.id.desc()))
+def list_datasets(
+    session: SessionDep,
+    archived: Annotated[bool, Query(description="include archived datasets")] = False,
+) -> list[DatasetPublic]:
+    rows = session.scalars(listed(Dataset, archived))
     return [dataset_public(session, d) for d in rows]
 
 
@@ -197,13 +202,18 @@ def edit_labels(episode_id: EpisodeId, body: EpisodeLabels, session: SessionDep)
     return EpisodePublic.model_validate(ep)
 
 
-def _artifact(settings: SettingsDep, ep: Episode, session: SessionDep, name: str) -> Path:
-    """Path of a per-episode artifact the worker wrote next to the store (ids only: no
-    user-supplied path component reaches the filesystem)."""
+def _store_root(settings: SettingsDep, ep: Episode, session: SessionDep) -> Path:
+    """The store the episode's dataset points at (a subset: its parent's)."""
     ds = session.get(Dataset, ep.dataset_id)
     if ds is None or not ds.store_path:
         raise problem(404, "episode has no store", ["path", "episode_id"])
-    root = (settings.data_dir / ds.store_path).resolve()
+    return (settings.data_dir / ds.store_path).resolve()
+
+
+def _artifact(settings: SettingsDep, ep: Episode, session: SessionDep, name: str) -> Path:
+    """Path of a per-episode artifact the worker wrote next to the store (ids only: no
+    user-supplied path component reaches the filesystem)."""
+    root = _store_root(settings, ep, session)
     path = root / "artifacts" / f"{store_index(ep):06d}" / name
     if not path.is_file():
         raise problem(404, f"{name} not available for episode {ep.id}", ["path", "episode_id"])
@@ -224,3 +234,50 @@ def episode_summary(episode_id: EpisodeId, session: SessionDep, settings: Settin
 def episode_thumbnail(episode_id: EpisodeId, session: SessionDep, settings: SettingsDep):  # noqa: ANN201
     ep = _episode_or_404(session, episode_id)
     return FileResponse(_artifact(settings, ep, session, "thumbnail.png"), media_type="image/png")
+
+
+Camera = Annotated[
+    str, PathParam(pattern=r"^cam_[a-z0-9_]{1,40}$", description="an image key, e.g. cam_front")
+]
+FrameIndex = Annotated[int, PathParam(ge=0, le=10_000_000, description="0-based, per episode")]
+
+
+@router.get(
+    "/episodes/{episode_id}/frames", response_model=EpisodeFramesPublic, responses=responses(404)
+)
+def episode_cameras(
+    episode_id: EpisodeId, session: SessionDep, settings: SettingsDep
+) -> EpisodeFramesPublic:
+    """Which cameras the episode recorded and how many frames each has (the scrubber's range)."""
+    ep = _episode_or_404(session, episode_id)
+    try:
+        info = episode_frames(_store_root(settings, ep, session), store_index(ep))
+    except FrameError as err:
+        raise problem(404, str(err), ["path", err.field]) from err
+    return EpisodeFramesPublic(
+        cameras=list(info.cameras), frames=info.frames, height=info.height, width=info.width
+    )
+
+
+@router.get(
+    "/episodes/{episode_id}/frames/{camera}/{index}.png",
+    response_class=Response,
+    responses={**responses(404), 200: {"content": {"image/png": {}}}},
+)
+def episode_frame(
+    episode_id: EpisodeId,
+    camera: Camera,
+    index: FrameIndex,
+    session: SessionDep,
+    settings: SettingsDep,
+) -> Response:
+    """One camera frame (lossless PNG) straight from the store: frame k is the observation
+    at the episode's k-th policy-rate knot, t = k / policy_hz."""
+    ep = _episode_or_404(session, episode_id)
+    try:
+        rgb = read_frame(_store_root(settings, ep, session), store_index(ep), camera, index)
+    except FrameError as err:
+        raise problem(404, str(err), ["path", err.field]) from err
+    return Response(
+        encode_png(rgb), media_type="image/png", headers={"Cache-Control": "private, max-age=300"}
+    )
