@@ -20,6 +20,7 @@ from app.routes import (
     hardware,
     health,
     jobs,
+    lifecycle,
     pages,
     policies,
     studies,
@@ -96,7 +97,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             request, "api_docs.html", {"page": "docs", "openapi_url": app.openapi_url}
         )
 
-    routers = (health, jobs, datasets, policies, evals, studies, teleop, hardware, calibration)
+    routers = (
+        health, jobs, datasets, policies, evals, lifecycle, studies, teleop, hardware, calibration,
+    )  # fmt: skip
     for module in (*routers, pages):
         app.include_router(module.router)
     return app

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import datetime as dt
 import enum
-from typing import Any
+from typing import Any, TypeVar
 
 from sqlalchemy import (
     JSON,
@@ -19,10 +19,12 @@ from sqlalchemy import (
     ForeignKey,
     Index,
     Integer,
+    Select,
     String,
     Text,
     TypeDecorator,
     UniqueConstraint,
+    select,
 )
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
 
@@ -50,6 +52,19 @@ class UTCDateTime(TypeDecorator):
 
 class Base(DeclarativeBase):
     type_annotation_map = {dict[str, Any]: JSON, list[Any]: JSON, dt.datetime: UTCDateTime}
+
+
+class Archivable:
+    """A row a person can archive: kept (rows and files) but left out of lists and forms."""
+
+    archived_at: Mapped[dt.datetime | None] = mapped_column(nullable=True, default=None)
+
+    @property
+    def archived(self) -> bool:
+        return self.archived_at is not None
+
+
+ArchivableT = TypeVar("ArchivableT", bound=Archivable)
 
 
 class JobState(enum.StrEnum):
@@ -118,7 +133,7 @@ class JobDependency(Base):
     )
 
 
-class Dataset(Base):
+class Dataset(Archivable, Base):
     """A set of episodes in one zarr store (or a view onto its parent's store)."""
 
     __tablename__ = "datasets"
@@ -172,7 +187,7 @@ class Episode(Base):
         return self.outcome_manual or self.outcome_auto
 
 
-class Policy(Base):
+class Policy(Archivable, Base):
     """A trained checkpoint (safetensors + JSON config under the data dir)."""
 
     __tablename__ = "policies"
@@ -195,7 +210,7 @@ class Policy(Base):
     created_at: Mapped[dt.datetime] = mapped_column(default=utcnow)
 
 
-class EvalRun(Base):
+class EvalRun(Archivable, Base):
     """An evaluation of one policy (or the scripted baseline) over seeded trials."""
 
     __tablename__ = "eval_runs"
@@ -251,3 +266,9 @@ class Study(Base):
     config: Mapped[dict[str, Any]] = mapped_column(default=dict)  # the StudyDefinition
     cancel_requested: Mapped[bool] = mapped_column(Boolean, default=False)
     created_at: Mapped[dt.datetime] = mapped_column(default=utcnow)
+
+
+def listed(model: type[ArchivableT], archived: bool = False) -> Select[tuple[ArchivableT]]:
+    """`model`'s rows newest first, the archived ones only when `archived` asks for them."""
+    stmt = select(model).order_by(model.id.desc())  # type: ignore[attr-defined]
+    return stmt if archived else stmt.where(model.archived_at.is_(None))

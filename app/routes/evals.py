@@ -15,7 +15,7 @@ from app.deps import SessionDep, SettingsDep
 from app.errors import problem, responses
 from control.comparison import run_label
 from control.db import ROW_ID_MAX
-from control.models import EvalRun, EvalTrial, Policy
+from control.models import EvalRun, EvalTrial, Policy, listed
 from control.results import RunSummary
 from control.world import WorldConfig
 
@@ -53,6 +53,7 @@ class EvalRunPublic(BaseModel):
     created_at: dt.datetime
     policy_name: str | None = None  # None: the baseline, or a deleted policy
     label: str = ""  # e.g. "cpu16 · project (left) · run 4" (control.comparison.run_label)
+    archived: bool = False  # kept, but out of the lists (app/routes/lifecycle.py)
 
 
 class EvalRunDetail(EvalRunPublic):
@@ -95,8 +96,9 @@ def list_runs(
     runs: str | None = Query(
         default=None, max_length=1000, pattern=RUNS_PATTERN, description="comma-separated ids"
     ),
+    archived: bool = Query(default=False, description="include archived runs (named ones: always)"),
 ) -> list[EvalRunPublic]:
-    stmt = select(EvalRun).order_by(EvalRun.id.desc())
+    stmt = listed(EvalRun, archived or bool(runs))
     if runs:
         ids = parse_ids(runs)
         stmt = stmt.where(EvalRun.id.in_(ids))

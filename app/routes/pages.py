@@ -17,7 +17,7 @@ from app.security import TOKEN_COOKIE, session_cookie, token_ok
 from control.comparison import summarize_across_policies
 from control.db import ROW_ID_MAX
 from control.job_kinds import JOB_KINDS
-from control.models import Dataset, Episode, EvalRun, Job, Policy, Study
+from control.models import Dataset, Episode, EvalRun, Job, Policy, Study, listed
 from control.policy_config import PRESETS
 from control.studies import StudyDefinition
 from control.study_report import study_status
@@ -70,8 +70,8 @@ def jobs_page(request: Request) -> HTMLResponse:
 
 
 @router.get("/datasets", response_class=HTMLResponse)
-def datasets_page(request: Request, session: SessionDep) -> HTMLResponse:
-    rows = list(session.scalars(select(Dataset).order_by(Dataset.id.desc())))
+def datasets_page(request: Request, session: SessionDep, archived: bool = False) -> HTMLResponse:
+    rows = list(session.scalars(listed(Dataset, archived)))
     counts = dict(
         session.execute(
             select(Episode.dataset_id, func.count(Episode.id)).group_by(Episode.dataset_id)
@@ -79,8 +79,9 @@ def datasets_page(request: Request, session: SessionDep) -> HTMLResponse:
     )
     worlds = {d.id: world_view(d.world) for d in rows}
     return render(
-        request, "datasets.html", datasets=rows, counts=counts, worlds=worlds, page="datasets"
-    )
+        request, "datasets.html", datasets=rows, counts=counts, worlds=worlds, page="datasets",
+        show_archived=archived,
+    )  # fmt: skip
 
 
 @router.get("/datasets/{dataset_id}", response_class=HTMLResponse)
@@ -99,13 +100,14 @@ def dataset_page(request: Request, dataset_id: PageId, session: SessionDep) -> H
 
 
 @router.get("/training", response_class=HTMLResponse)
-def training_page(request: Request, session: SessionDep) -> HTMLResponse:
-    rows = list(session.scalars(select(Policy).order_by(Policy.id.desc())))
+def training_page(request: Request, session: SessionDep, archived: bool = False) -> HTMLResponse:
+    rows = list(session.scalars(listed(Policy, archived)))
     datasets = list(session.scalars(select(Dataset).order_by(Dataset.id.desc())))
     worlds = {p.id: world_view(p.world) for p in rows}
     return render(
-        request, "training.html", policies=rows, datasets=datasets, worlds=worlds, page="training"
-    )
+        request, "training.html", policies=rows, datasets=datasets, worlds=worlds, page="training",
+        show_archived=archived,
+    )  # fmt: skip
 
 
 @router.get("/training/{policy_id}", response_class=HTMLResponse)
@@ -119,13 +121,14 @@ def training_run_page(request: Request, policy_id: PageId, session: SessionDep) 
 
 
 @router.get("/evaluation", response_class=HTMLResponse)
-def evaluation_page(request: Request, session: SessionDep) -> HTMLResponse:
-    rows = list(session.scalars(select(EvalRun).order_by(EvalRun.id.desc())))
+def evaluation_page(request: Request, session: SessionDep, archived: bool = False) -> HTMLResponse:
+    rows = list(session.scalars(listed(EvalRun, archived)))
     policies = list(session.scalars(select(Policy).order_by(Policy.id.desc())))
     worlds = {r.id: world_view(r.world) for r in rows}
     return render(
-        request, "evaluation.html", runs=rows, policies=policies, worlds=worlds, page="evaluation"
-    )
+        request, "evaluation.html", runs=rows, policies=policies, worlds=worlds, page="evaluation",
+        show_archived=archived,
+    )  # fmt: skip
 
 
 @router.get("/evaluation/compare", response_class=HTMLResponse)
