@@ -29,7 +29,7 @@ def test_train_then_evaluate_from_the_forms(system, browser_page):
     assert _job_done(url, gen["id"])["state"] == "succeeded"
 
     page.goto(f"{url}/training")
-    page.select_option("#train-dataset", label="1 · pipe (scripted)")
+    page.select_option("#train-dataset", value="1")
     page.select_option("#train-preset", "smoke")
     overrides = '{"train.num_steps": 120, "train.log_every": 5, "train.val_every": 40}'
     page.fill("#train-overrides", overrides)

@@ -1,6 +1,27 @@
 // Evaluation page: launch an evaluation (open its run page when it succeeds), compare runs.
 "use strict";
 
+// The policy dropdown: `?policy_id=N` (the training page's "Evaluate" link) preselects N;
+// a policy whose training did not succeed shows its state, one without a checkpoint is disabled.
+function policyChoices() {
+  const sel = document.getElementById("eval-policy");
+  const wanted = new URLSearchParams(window.location.search).get("policy_id");
+  if (wanted && [...sel.options].some((o) => o.value === wanted)) sel.value = wanted;
+  api("GET", "/api/policies").then((policies) => {
+    for (const p of policies) {
+      const opt = [...sel.options].find((o) => o.value === String(p.id));
+      if (!opt) continue;
+      opt.dataset.state = p.job_state || "";
+      const notes = [];
+      if (p.job_state && p.job_state !== "succeeded") notes.push(p.job_state);
+      if (!p.checkpoint_path) notes.push("no checkpoint");
+      if (notes.length) opt.textContent = `${opt.textContent} (${notes.join(", ")})`;
+      opt.disabled = !p.checkpoint_path;
+    }
+    sel.dataset.labelled = "true";
+  }).catch((err) => showNotice(err.message));
+}
+
 document.addEventListener("DOMContentLoaded", () => {
   const body = document.getElementById("eval-jobs-body");
   const execution = document.getElementById("eval-execution");
@@ -11,6 +32,7 @@ document.addEventListener("DOMContentLoaded", () => {
   };
   execution.addEventListener("change", showOptions);
   showOptions();
+  policyChoices();
 
   document.getElementById("eval-form").addEventListener("submit", async (ev) => {
     ev.preventDefault();
