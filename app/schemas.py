@@ -112,12 +112,14 @@ class JobPublic(BaseModel):
     created_at: dt.datetime
     started_at: dt.datetime | None
     finished_at: dt.datetime | None
+    waiting: str | None = Field(default=None, description="why a queued job has not started")
 
 
-def job_public(job: Any, full: bool) -> JobPublic:
+def job_public(job: Any, full: bool, waiting: str | None = None) -> JobPublic:
     """A job as the API shows it; a caller without the token sees only the last line of a
-    failed job's traceback (no server paths)."""
+    failed job's traceback (no server paths). `waiting`: JobQueue.waiting's words for it."""
     out = JobPublic.model_validate(job)
+    out.waiting = waiting
     if not full and out.error:
         out.error = out.error.strip().splitlines()[-1] if out.error.strip() else ""
     return out
@@ -162,6 +164,16 @@ def optional(**kwargs: Any) -> Any:
     return Field(default=None, json_schema_extra=_absent_by_default, **kwargs)
 
 
+class EpisodeFramesPublic(BaseModel):
+    """The camera frames an episode has (none: a state-only dataset), one per policy-rate knot,
+    served one at a time by GET /api/episodes/{id}/frames/{camera}/{index}.png."""
+
+    cameras: list[str]
+    frames: int
+    height: int | None
+    width: int | None
+
+
 class EpisodeLabels(StrictBody):
     """A label edit; absent fields are left as they are. outcome_manual=null clears the
     manual label; include, tags and note are never null."""
@@ -185,6 +197,7 @@ class DatasetPublic(BaseModel):
     world: WorldConfig | None
     created_at: dt.datetime
     n_episodes: int = 0
+    archived: bool = False  # kept, but out of the lists (app/routes/lifecycle.py)
 
 
 class DatasetDetail(DatasetPublic):

@@ -40,6 +40,9 @@ class JobParams(BaseModel):
     cli_verb: ClassVar[tuple[str, ...]] = ()  # e.g. ("datasets", "generate"); () = no CLI verb
     references: ClassVar[dict[str, str]] = {}
     creates_dataset: ClassVar[bool] = False
+    # a person watches it live (teleop, replay, the cell): it runs on `app serve`'s session
+    # slots, never behind a batch job (control/queue.py, app/serve.py)
+    interactive: ClassVar[bool] = False
 
 
 class NoopParams(JobParams):
@@ -162,14 +165,23 @@ class TrainPolicyParams(JobParams):
         return value
 
 
+PAGE_DOC = (
+    "end the session once its page has sent no heartbeat for this long (and no viser client "
+    "is connected); armed by the first heartbeat, so a session opened without a page keeps "
+    "only its idle timeout"
+)
+
+
 class TeleopSessionParams(JobParams, WorldChoice):
     """A live teleop session: a viser server on a free port of CLAB_TELEOP_PORT_RANGE."""
 
     kind: ClassVar[str] = "teleop_session"
+    interactive: ClassVar[bool] = True
 
     distribution: Literal["train", "eval"] = "train"
     seed: Seed = 0
     idle_timeout_s: float = Field(default=900.0, ge=2.0, le=86_400.0)
+    heartbeat_timeout_s: float = Field(default=15.0, ge=2.0, le=3600.0, description=PAGE_DOC)
     cameras: bool = True
     camera_hz: float = Field(default=5.0, ge=0.0, le=30.0)
     image_size: int = Field(default=96, ge=16, le=256)
@@ -180,6 +192,7 @@ class TeleopReplayParams(JobParams):
     """Replay one stored episode or evaluation trial in a viser view (slider, play, speed)."""
 
     kind: ClassVar[str] = "teleop_replay"
+    interactive: ClassVar[bool] = True
     references: ClassVar[dict[str, str]] = {
         "episode_id": "episodes", "trial_id": "eval_trials", "session_job_id": "jobs",
     }  # fmt: skip
@@ -190,6 +203,7 @@ class TeleopReplayParams(JobParams):
         default=None, ge=1, le=ROW_ID_MAX, description="a hardware_session job: its LCM log"
     )
     idle_timeout_s: float = Field(default=600.0, ge=2.0, le=86_400.0)
+    heartbeat_timeout_s: float = Field(default=15.0, ge=2.0, le=3600.0, description=PAGE_DOC)
 
     @model_validator(mode="after")
     def _exactly_one(self) -> TeleopReplayParams:
@@ -298,6 +312,7 @@ class HardwareSessionParams(JobParams):
     measured pose, report status live, log the bus; cancelling it is the dashboard's e-stop."""
 
     kind: ClassVar[str] = "hardware_session"
+    interactive: ClassVar[bool] = True  # every mode has a person at the cell
     references: ClassVar[dict[str, str]] = {"policy_id": "policies"}
 
     mode: Literal["hold", "teleop", "rollout"] = Field(
@@ -484,3 +499,6 @@ JOB_KINDS: dict[str, type[JobParams]] = {
         CalibrateGraspParams,
     )
 }
+
+# the kinds `app serve` runs on its session slots (JobParams.interactive)
+INTERACTIVE_KINDS: frozenset[str] = frozenset(k for k, p in JOB_KINDS.items() if p.interactive)

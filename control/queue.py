@@ -6,6 +6,14 @@ SQLite (one writer at a time) the candidate is a plain SELECT and a loser tries 
 On PostgreSQL the candidate is `SELECT ... FOR UPDATE SKIP LOCKED`: concurrent workers lock
 different rows instead of all aiming at the oldest one, so none loses a race and none waits.
 
+Kinds can be kept apart: `claim` takes kinds to include and kinds to exclude, so `app serve`
+runs the interactive kinds (control/job_kinds.py) on their own session workers and a batch
+worker never takes one. `waiting` says in words why a queued job has not started.
+
+A session's page proves it is still open through `page_seen` (a counter under `live["page"]`
+that the worker's heartbeat keeps while it rewrites the rest of `live`); the worker reads it
+with `page_state` and ends a session whose page went away (worker/jobs/teleop.py).
+
 Every method is one short transaction, retried with backoff when the DB reports a transient
 lock (SQLite's busy timeout ran out under a burst of writers; PostgreSQL's lock timeout, a
 deadlock or a serialization failure); a heartbeat that still cannot write gives up quietly (the
@@ -17,7 +25,7 @@ from __future__ import annotations
 import datetime as dt
 import logging
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Collection
 from dataclasses import dataclass
 from typing import Any, TypeVar
 
@@ -28,7 +36,7 @@ from sqlalchemy.orm import Session, sessionmaker
 
 from control import dag
 from control.db import session_scope
-from control.job_kinds import JOB_KINDS
+from control.job_kinds import INTERACTIVE_KINDS, JOB_KINDS
 from control.models import Dataset, Episode, EvalRun, EvalTrial, Job, JobState, Policy, utcnow
 
 TABLES = {
@@ -42,6 +50,7 @@ TABLES = {
 ACTIVE_STATES = (JobState.queued.value, JobState.running.value)
 FAILED_KEY = "failed_job"  # a dataset's params carry it once the job that made it failed for good
 RETRY_BUDGET_S = 120.0
+PAGE_KEY = "page"  # live["page"]: {"beats": n, "closed": n or None}, written by the app only
 log = logging.getLogger("control.queue")
 T = TypeVar("T")
 
@@ -295,21 +304,30 @@ class JobQueue:
         return retrying(op)
 
     def claim(
-        self, worker_id: str, kinds: list[str] | None = None, job_id: int | None = None
+        self,
+        worker_id: str,
+        kinds: Collection[str] | None = None,
+        job_id: int | None = None,
+        exclude: Collection[str] | None = None,
     ) -> Job | None:
         """Take the oldest claimable job (queued, or running with an expired lease and attempts
-        left) and lease it to `worker_id`; `job_id` restricts the claim to that job (the CLI's
-        --inline runs). Returns None when there is nothing to do."""
+        left) of `kinds` (all when None) and not of `exclude`, and lease it to `worker_id`;
+        `job_id` restricts the claim to that job (the CLI's --inline runs). Returns None when
+        there is nothing to do."""
         self.reap_expired()
         retrying(self._block_dependants)
-        return retrying(lambda: self._claim_once(worker_id, kinds, job_id))
+        return retrying(lambda: self._claim_once(worker_id, kinds, job_id, exclude))
 
     def _block_dependants(self) -> int:
         with session_scope(self.sessions) as s:
             return dag.block_dependants(s)
 
     def _claim_once(
-        self, worker_id: str, kinds: list[str] | None, job_id: int | None
+        self,
+        worker_id: str,
+        kinds: Collection[str] | None,
+        job_id: int | None,
+        exclude: Collection[str] | None = None,
     ) -> Job | None:
         for _ in range(20):
             now = utcnow()
@@ -322,8 +340,10 @@ class JobQueue:
                 )
                 if on_postgres(s):  # lock the candidate; rows other workers hold are skipped
                     stmt = stmt.with_for_update(skip_locked=True, of=Job)
-                if kinds:
-                    stmt = stmt.where(Job.kind.in_(kinds))
+                if kinds is not None:  # an empty collection claims nothing
+                    stmt = stmt.where(Job.kind.in_(sorted(kinds)))
+                if exclude:
+                    stmt = stmt.where(Job.kind.not_in(sorted(exclude)))
                 if job_id is not None:
                     stmt = stmt.where(Job.id == job_id)
                 found = s.scalar(stmt)
@@ -402,12 +422,25 @@ class JobQueue:
                         Job.lease_owner == worker_id,
                         Job.state == JobState.running.value,
                     )
-                    .values(**values)
+                    .values(**{k: v for k, v in values.items() if k != "live"})
                     .execution_options(synchronize_session=False)
                 )
                 if res.rowcount != 1:
                     raise LeaseLost(f"job {job_id} is no longer leased to {worker_id}")
-                cancel = s.scalar(select(Job.cancel_requested).where(Job.id == job_id))
+                # the UPDATE holds the row (SQLite: the write lock), so this read-merge-write
+                # of `live` cannot lose a page beat written in between
+                cancel, old = s.execute(
+                    select(Job.cancel_requested, Job.live).where(Job.id == job_id)
+                ).one()
+                if live is not None:
+                    page = (old or {}).get(PAGE_KEY)
+                    new = {**live, PAGE_KEY: page} if page is not None else live
+                    s.execute(
+                        update(Job)
+                        .where(Job.id == job_id)
+                        .values(live=new)
+                        .execution_options(synchronize_session=False)
+                    )
                 return HeartbeatReply(cancel_requested=bool(cancel))
 
         try:
@@ -417,6 +450,76 @@ class JobQueue:
                 raise
             log.warning("heartbeat of job %s skipped: DB still locked (%s)", job_id, err.orig)
             return HeartbeatReply(cancel_requested=False, written=False)
+
+    # -- session pages ---------------------------------------------------------------------
+    def page_seen(self, job_id: int, closing: bool = False) -> Job:
+        """A session's page is open (one more beat) or, `closing`, is going away (the close
+        names the last beat, so a later beat from another page of the job supersedes it).
+        A finished job is returned as it is."""
+
+        def op() -> Job:
+            with session_scope(self.sessions) as s:
+                res = s.execute(  # first a write: it holds the row before the read below
+                    update(Job)
+                    .where(Job.id == job_id, Job.state.in_(ACTIVE_STATES))
+                    .values(updated_at=utcnow())
+                    .execution_options(synchronize_session=False)
+                )
+                if res.rowcount == 1:
+                    live = dict(s.scalar(select(Job.live).where(Job.id == job_id)) or {})
+                    beats = int((live.get(PAGE_KEY) or {}).get("beats", 0)) + (not closing)
+                    live[PAGE_KEY] = {"beats": beats, "closed": beats if closing else None}
+                    s.execute(
+                        update(Job)
+                        .where(Job.id == job_id)
+                        .values(live=live)
+                        .execution_options(synchronize_session=False)
+                    )
+                job = s.get(Job, job_id)
+                if job is None:
+                    raise JobNotFound(f"job {job_id} not found")
+                return job
+
+        return retrying(op)
+
+    def page_state(self, job_id: int) -> dict[str, Any] | None:
+        """`live["page"]` of the job: None while no page has ever sent a beat."""
+
+        def op() -> dict[str, Any] | None:
+            with session_scope(self.sessions) as s:
+                return s.scalar(select(Job.live).where(Job.id == job_id))
+
+        page = (retrying(op, budget_s=self.lease_seconds) or {}).get(PAGE_KEY)
+        return dict(page) if isinstance(page, dict) else None
+
+    def waiting(self, jobs: Collection[Job], session_slots: int | None = None) -> dict[int, str]:
+        """Why each queued job of `jobs` has not started, in words (job id -> text): an
+        interactive one waits for a session slot, a batch one for a worker, one with
+        unfinished dependencies for them. One query per group, none without queued jobs."""
+        queued = [j for j in jobs if j.state == JobState.queued.value]
+        if not queued:
+            return {}
+        with session_scope(self.sessions) as s:
+            running = s.execute(
+                select(Job.kind, func.count(Job.id))
+                .where(Job.state == JobState.running.value)
+                .group_by(Job.kind)
+            ).all()
+            ready = set(
+                s.scalars(select(Job.id).where(Job.id.in_([j.id for j in queued]), dag.ready()))
+            )
+        sessions = sum(n for kind, n in running if kind in INTERACTIVE_KINDS)
+        batch = sum(n for kind, n in running if kind not in INTERACTIVE_KINDS)
+        of = f" of {session_slots}" if session_slots else ""
+        out: dict[int, str] = {}
+        for j in queued:
+            if j.id not in ready:
+                out[j.id] = "waiting for the jobs it depends on"
+            elif j.kind in INTERACTIVE_KINDS:
+                out[j.id] = f"waiting for a session slot: {sessions}{of} in use"
+            else:
+                out[j.id] = f"waiting for a worker: {batch} batch job(s) running"
+        return out
 
     def _finish(self, job_id: int, worker_id: str, **values: Any) -> Job:
         def op() -> Job:

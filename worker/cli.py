@@ -9,7 +9,9 @@ import sys
 from control.db import schema_present, upgrade_to_head
 from control.settings import Settings
 from worker.cli_analysis import add_analysis_commands
+from worker.cli_drops import add_drops_command
 from worker.cli_jobs import add_job_commands
+from worker.runner import POOLS
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
@@ -23,7 +25,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         raise ValueError(
             f"no schema in {settings.db_url}: run `python -m app migrate` or pass --migrate"
         )
-    worker = Worker(settings, worker_id=args.worker_id, parent_pid=args.parent_pid)
+    worker = Worker(settings, worker_id=args.worker_id, parent_pid=args.parent_pid, pool=args.pool)
     worker.install_signal_handlers()
     n = worker.run_forever(max_jobs=args.max_jobs, exit_when_idle=args.exit_when_idle)
     logging.getLogger("worker").info("worker %s handled %d jobs", worker.worker_id, n)
@@ -41,9 +43,13 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument(
         "--parent-pid", type=int, default=None, help="exit (releasing the job) if it dies"
     )
+    run.add_argument(
+        "--pool", choices=POOLS, default="all", help="kinds it claims (worker/runner.py)"
+    )
     run.set_defaults(func=_cmd_run)
     add_job_commands(sub)
     add_analysis_commands(sub)
+    add_drops_command(sub)
     return parser
 
 

@@ -1,5 +1,9 @@
 """The worker loop: claim a job, run it with a lease-keeping heartbeat thread, record the end.
 
+A worker belongs to a pool (worker/runner.py): `all` kinds (a standalone worker), the
+`batch` kinds or the `interactive` ones (`app serve` starts both, so a long training never
+holds up a teleop session).
+
 SIGTERM/SIGINT set a stop event: the running handler sees it at its next progress()/check()
 and the job is released back to the queue (not counted as an attempt); the loop then exits.
 """
@@ -18,7 +22,7 @@ from control.db import make_engine, make_session_factory
 from control.queue import JobQueue, LeaseLost
 from control.settings import Settings
 from worker.jobs.context import JobCancelled, JobContext, JobInterrupted
-from worker.runner import HANDLERS, run_job
+from worker.runner import Pool, pool_kinds, run_job
 
 log = logging.getLogger("worker")
 
@@ -29,9 +33,14 @@ def make_worker_id() -> str:
 
 class Worker:
     def __init__(
-        self, settings: Settings, worker_id: str | None = None, parent_pid: int | None = None
+        self,
+        settings: Settings,
+        worker_id: str | None = None,
+        parent_pid: int | None = None,
+        pool: Pool = "all",
     ) -> None:
         self.settings = settings
+        self.kinds = pool_kinds(pool)
         self.parent_pid = parent_pid
         self.worker_id = worker_id or make_worker_id()
         self.engine = make_engine(settings.db_url)
@@ -57,7 +66,7 @@ class Worker:
         if self.parent_pid is not None:
             threading.Thread(target=self._watch_parent, daemon=True).start()
         while not self.stop_event.is_set():
-            job = self.queue.claim(self.worker_id, kinds=sorted(HANDLERS))
+            job = self.queue.claim(self.worker_id, kinds=self.kinds)
             if job is None:
                 if exit_when_idle:
                     break

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import importlib
 from collections.abc import Callable
-from typing import Any
+from typing import Any, Literal
 
-from control.job_kinds import JOB_KINDS
+from control.job_kinds import INTERACTIVE_KINDS, JOB_KINDS
 from worker.jobs.context import JobContext
 
 Handler = Callable[[JobContext, Any], dict]
@@ -30,6 +30,20 @@ HANDLERS: dict[str, str] = {
     "import_lerobot": "worker.jobs.interop:run_import_lerobot",
     "export_episode_video": "worker.jobs.interop:run_export_episode_video",
 }
+
+
+Pool = Literal["all", "batch", "interactive"]
+POOLS: tuple[Pool, ...] = ("all", "batch", "interactive")
+
+
+def pool_kinds(pool: Pool) -> list[str]:
+    """The kinds a worker of `pool` claims: every kind, the batch ones, or the interactive
+    ones (`app serve`'s session slots), so a batch worker never takes a session and back."""
+    if pool == "all":
+        return sorted(HANDLERS)
+    if pool == "interactive":
+        return sorted(k for k in HANDLERS if k in INTERACTIVE_KINDS)
+    return sorted(k for k in HANDLERS if k not in INTERACTIVE_KINDS)
 
 
 def resolve(kind: str) -> Handler:

@@ -10,9 +10,10 @@ from pydantic import ValidationError
 
 from app.deps import QueueDep, SettingsDep
 from app.errors import problem, responses
+from app.routes.policies import check_trainable
 from app.schemas import JobCreate, JobList, JobPublic, job_public
 from app.security import authenticated
-from control.db import ROW_ID_MAX
+from control.db import ROW_ID_MAX, session_scope
 from control.job_kinds import JOB_KINDS
 from control.queue import InvalidReference, JobNotFound, NameTaken, format_validation_error
 
@@ -28,6 +29,9 @@ def create_job(request: Request, body: Annotated[JobCreate, Body()], queue: Queu
     """Validate `params` against the kind's schema and its references, then enqueue. A
     dataset name that exists or that a pending job reserved is a 409."""
     params = body.params.model_dump(mode="json", exclude_unset=True)
+    if body.kind == "train_policy":  # an empty dataset would only fail in the worker
+        with session_scope(queue.sessions) as s:
+            check_trainable(s, params["dataset_id"])
     try:
         job = queue.enqueue(body.kind, params)
     except NameTaken as err:
@@ -51,17 +55,21 @@ def list_jobs(
     """Newest first; `total` counts the jobs matching `state` and `kind`."""
     jobs = queue.list(state=state, kind=kind, limit=limit, offset=offset)
     full = authenticated(request)
+    why = queue.waiting(jobs, getattr(request.app.state, "session_slots", None))
     return JobList(
-        jobs=[job_public(j, full) for j in jobs], total=queue.count(state=state, kind=kind)
+        jobs=[job_public(j, full, why.get(j.id)) for j in jobs],
+        total=queue.count(state=state, kind=kind),
     )
 
 
 @router.get("/{job_id}", response_model=JobPublic, responses=responses(404))
 def get_job(request: Request, job_id: JobId, queue: QueueDep) -> JobPublic:
     try:
-        return job_public(queue.get(job_id), authenticated(request))
+        job = queue.get(job_id)
     except JobNotFound as err:
         raise problem(404, str(err), ["path", "job_id"]) from err
+    why = queue.waiting([job], getattr(request.app.state, "session_slots", None))
+    return job_public(job, authenticated(request), why.get(job.id))
 
 
 @router.post("/{job_id}/cancel", response_model=JobPublic, responses=responses(404))

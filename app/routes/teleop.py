@@ -1,8 +1,12 @@
 """Teleop and replay sessions: worker jobs that serve a viser view; the pages embed it.
 
 While a session runs, its job's `live` column holds `{"url", "status"}` and, for teleop,
-`"clients"` (the worker writes it as soon as the server listens). The app never imports viser
-or pybullet.
+`"clients"` (the worker writes it as soon as the server listens). A queued one says why it
+waits ("waiting for a session slot: 1 of 2 in use"). The app never imports viser or pybullet.
+
+The teleop and replay pages keep their session alive: `POST .../heartbeat` every few seconds
+and, on `pagehide`, a beacon to `POST .../close`; both go to `JobQueue.page_seen`, and the
+worker ends a session whose page went away (worker/jobs/teleop.py, `heartbeat_timeout_s`).
 """
 
 from __future__ import annotations
@@ -18,6 +22,7 @@ from app.errors import problem, responses
 from app.schemas import JobPublic, PathId, RowId, StrictBody, job_public
 from app.security import authenticated
 from control.models import Episode, EvalTrial, Job
+from control.queue import JobNotFound
 
 router = APIRouter(tags=["teleop"])
 KINDS = ("teleop_session", "teleop_replay")
@@ -39,13 +44,23 @@ class ReplayCreate(StrictBody):
     session_job_id: RowId | None = None
 
 
-def session_public(job: Job, full: bool) -> SessionPublic:
+def session_public(job: Job, full: bool, waiting: str | None = None) -> SessionPublic:
+    """`waiting` (JobQueue.waiting) is the status of a queued session."""
     live = job.live or {}
     url = live.get("url") if job.state == "running" else None
     status = live.get("status", "")
     if "clients" in live:
         status = f"{status} | clients {live['clients']}"
-    return SessionPublic(job=job_public(job, full), url=url, status=status)
+    if job.state == "queued" and waiting:
+        status = waiting
+    return SessionPublic(job=job_public(job, full, waiting), url=url, status=status)
+
+
+def with_waiting(request: Request, queue: QueueDep, jobs: list[Job]) -> list[SessionPublic]:
+    """Sessions as the API shows them, a queued one with the reason it waits."""
+    why = queue.waiting(jobs, getattr(request.app.state, "session_slots", None))
+    full = authenticated(request)
+    return [session_public(j, full, why.get(j.id)) for j in jobs]
 
 
 @router.get("/api/teleop/sessions", response_model=list[SessionPublic])
@@ -54,16 +69,44 @@ def list_sessions(
 ) -> list[SessionPublic]:
     """Queued and running sessions of `kind`, newest first."""
     jobs = [j for st in ("running", "queued") for j in queue.list(state=st, kind=kind)]
-    full = authenticated(request)
-    return [session_public(j, full) for j in sorted(jobs, key=lambda j: -j.id)]
+    return with_waiting(request, queue, sorted(jobs, key=lambda j: -j.id))
+
+
+def session_job(queue: QueueDep, job_id: int) -> Job:
+    """The teleop or replay job `job_id`; 404 for any other job."""
+    try:
+        job = queue.get(job_id)
+    except JobNotFound:
+        job = None
+    if job is None or job.kind not in KINDS:
+        raise problem(404, f"teleop session {job_id} not found", ["path", "job_id"])
+    return job
 
 
 @router.get("/api/teleop/sessions/{job_id}", response_model=SessionPublic, responses=responses(404))
-def get_session(request: Request, job_id: PathId, session: SessionDep) -> SessionPublic:
-    job = session.get(Job, job_id)
-    if job is None or job.kind not in KINDS:
-        raise problem(404, f"teleop session {job_id} not found", ["path", "job_id"])
-    return session_public(job, authenticated(request))
+def get_session(request: Request, job_id: PathId, queue: QueueDep) -> SessionPublic:
+    return with_waiting(request, queue, [session_job(queue, job_id)])[0]
+
+
+@router.post(
+    "/api/teleop/sessions/{job_id}/heartbeat", response_model=SessionPublic,
+    responses=responses(404),
+)  # fmt: skip
+def session_heartbeat(request: Request, job_id: PathId, queue: QueueDep) -> SessionPublic:
+    """The session's page is still open: the worker ends a session whose page sent none for
+    its `heartbeat_timeout_s` (and has no viser client). A finished job is shown as it is."""
+    session_job(queue, job_id)
+    return with_waiting(request, queue, [queue.page_seen(job_id)])[0]
+
+
+@router.post(
+    "/api/teleop/sessions/{job_id}/close", response_model=SessionPublic, responses=responses(404)
+)
+def session_close(request: Request, job_id: PathId, queue: QueueDep) -> SessionPublic:
+    """The page goes away (`navigator.sendBeacon` on pagehide): unless another page of the
+    session beats within a few seconds (a reload), the worker ends it."""
+    session_job(queue, job_id)
+    return with_waiting(request, queue, [queue.page_seen(job_id, closing=True)])[0]
 
 
 @router.post("/api/teleop/replays", response_model=SessionPublic, status_code=201)
@@ -81,12 +124,11 @@ def open_replay(
     row = session.get(model, value)
     if row is None or (field == "session_job_id" and row.kind != "hardware_session"):
         raise problem(422, f"{field} not found", ["body", field])
-    full = authenticated(request)
     for st in ("running", "queued"):
         for j in queue.list(state=st, kind="teleop_replay"):
             if j.params.get(field) == value and not j.cancel_requested:
-                return session_public(j, full)
-    return session_public(queue.enqueue("teleop_replay", {field: value}), full)
+                return with_waiting(request, queue, [j])[0]
+    return with_waiting(request, queue, [queue.enqueue("teleop_replay", {field: value})])[0]
 
 
 @router.get("/replay/episodes/{episode_id}", response_class=HTMLResponse, include_in_schema=False)

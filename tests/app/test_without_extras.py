@@ -12,7 +12,7 @@ from pathlib import Path
 
 import httpx
 
-from tests.conftest import REPO, free_port, wait_until, worker_env
+from tests.conftest import REPO, free_port, serving, wait_until, worker_env
 
 BLOCKED = ("ray", "psycopg", "psycopg2")
 
@@ -44,14 +44,8 @@ def test_serve_runs_jobs_with_neither_ray_nor_psycopg(data_dir: Path, tmp_path: 
     )  # fmt: skip
     base = f"http://127.0.0.1:{port}"
 
-    def up() -> bool:
-        try:
-            return httpx.get(f"{base}/api/health", timeout=1).status_code == 200
-        except httpx.HTTPError:
-            return False
-
     try:
-        wait_until(up, timeout=60, what="app to serve")
+        wait_until(lambda: serving(base), timeout=60, what="app to serve")
         jobs = [
             httpx.post(f"{base}/api/jobs", json={"kind": kind, "params": params}, timeout=10)
             for kind, params in (

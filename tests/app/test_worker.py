@@ -104,7 +104,7 @@ def test_serve_stops_its_workers_on_sigterm_and_orphans_exit(data_dir):
     wait_until(up, timeout=60, what="app to serve")
     out = subprocess.run(["pgrep", "-P", str(serve.pid)], capture_output=True, text=True)
     children = [int(p) for p in out.stdout.split()]
-    assert len(children) == 2
+    assert len(children) == 4  # 2 batch workers and the 2 default session slots
     serve.send_signal(signal.SIGTERM)
     assert serve.wait(timeout=60) == 0
 
@@ -175,8 +175,8 @@ def test_serve_restarts_a_killed_worker_and_the_job_completes(data_dir, queue):
     env = worker_env(data_dir, CLAB_PORT=str(port))
     log_path = data_dir / "serve.log"
     serve = subprocess.Popen(
-        [sys.executable, "-m", "app", "serve", "--workers", "1"], cwd=REPO, env=env,
-        stdout=subprocess.DEVNULL, stderr=log_path.open("w"),
+        [sys.executable, "-m", "app", "serve", "--workers", "1", "--session-slots", "0"],
+        cwd=REPO, env=env, stdout=subprocess.DEVNULL, stderr=log_path.open("w"),
     )  # fmt: skip
 
     def up() -> bool:

@@ -4,8 +4,11 @@ The server listens on 127.0.0.1 at the first free port of `settings.teleop_port_
 is the first word after "viser" in the job's progress message (and in its result), which is how
 the dashboard finds and embeds it. Stop = cancel the job; a session with no operator input for
 `idle_timeout_s` (a replay with no client connected for that long) ends by itself and frees
-its port. The control loop owns PyBullet; heartbeats and GUI refreshes run on a second thread
-so a slow DB write never stalls a control tick.
+its port. Its page sends heartbeats (app/routes/teleop.py): once a page has sent one, the job
+also ends, as succeeded with `stopped: "closed: page gone"`, when for `heartbeat_timeout_s` no
+beat arrived and no viser client was connected, or a few seconds after the page said it
+closes (`PageWatch`). The control loop owns PyBullet; heartbeats and GUI refreshes run on a
+second thread so a slow DB write never stalls a control tick.
 """
 
 from __future__ import annotations
@@ -14,6 +17,7 @@ import logging
 import socket
 import threading
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -29,6 +33,8 @@ from worker.jobs.context import JobCancelled, JobContext, JobInterrupted
 
 log = logging.getLogger("worker.teleop")
 SCENE_HZ = 25.0  # scene mirror updates per second (the control loop runs at 100 Hz)
+PAGE_GONE = "closed: page gone"  # the `stopped` of a session whose page went away
+CLOSE_GRACE_S = 3.0  # after a page's close: time for a reload of it to beat again
 
 
 def free_port(lo: int, hi: int, host: str = "127.0.0.1") -> int:
@@ -109,6 +115,42 @@ class _Stopper:
             self.event.set()
 
 
+@dataclass
+class PageWatch:
+    """Whether the page of a session is still there, from the beat counter the app keeps in
+    the job's `live["page"]` (read at most every `read_every_s`) and the viser clients. The
+    counter is compared, never a timestamp, so the app's and the worker's clocks never meet.
+    A session no page ever beat for (opened through the API) is never reported gone."""
+
+    ctx: JobContext
+    timeout_s: float
+    read_every_s: float = 1.0
+    beats: int | None = None
+    seen: float = field(default_factory=time.monotonic)
+    closed_seen: float | None = None
+    read_at: float = float("-inf")
+    is_gone: bool = False
+
+    def gone(self, clients: int, now: float | None = None) -> bool:
+        now = time.monotonic() if now is None else now
+        if self.is_gone or now - self.read_at < self.read_every_s:
+            return self.is_gone
+        self.read_at = now
+        page = self.ctx.queue.page_state(self.ctx.job_id)
+        if page is None:
+            return False
+        beats = int(page.get("beats", 0))
+        if beats != self.beats or clients > 0:
+            self.beats, self.seen = beats, now
+        if page.get("closed") == beats and clients == 0:
+            self.closed_seen = now if self.closed_seen is None else self.closed_seen
+        else:
+            self.closed_seen = None
+        closed = self.closed_seen is not None and now - self.closed_seen >= CLOSE_GRACE_S
+        self.is_gone = closed or now - self.seen > self.timeout_s
+        return self.is_gone
+
+
 def _housekeeping(
     ctx: JobContext, stopper: _Stopper, beat, period: float = 0.25
 ) -> threading.Thread:  # noqa: ANN001
@@ -160,6 +202,7 @@ def run_teleop_session(ctx: JobContext, params: TeleopSessionParams) -> dict[str
 
         ui = TeleopUI(server, session, save, params.dataset_name, feed.names if feed else ())
         stopper = _Stopper()
+        watch = PageWatch(ctx, params.heartbeat_timeout_s)
 
         def beat() -> None:
             ui.refresh(feed.images if feed else None)
@@ -169,6 +212,8 @@ def run_teleop_session(ctx: JobContext, params: TeleopSessionParams) -> dict[str
             ctx.progress(0.0, f"viser {url} | {line} | clients {n}")
             if time.monotonic() - session.last_input > params.idle_timeout_s:
                 stopper.stop("idle timeout")
+            elif watch.gone(n):
+                stopper.stop(PAGE_GONE)
 
         every = max(1, round(session.config.teleop_hz / SCENE_HZ))
 
@@ -281,12 +326,16 @@ def run_teleop_replay(ctx: JobContext, params: TeleopReplayParams) -> dict[str, 
         replay = EpisodeReplay(server, data, attrs, title)
         stopper = _Stopper()
         last_client = [time.monotonic()]
+        watch = PageWatch(ctx, params.heartbeat_timeout_s)
 
         def beat() -> None:
-            if server.get_clients():
+            clients = len(server.get_clients())
+            if clients:
                 last_client[0] = time.monotonic()
             elif time.monotonic() - last_client[0] > params.idle_timeout_s:
                 stopper.stop("idle timeout")
+            if watch.gone(clients):
+                stopper.stop(PAGE_GONE)
             status = f"replay {title} | step {replay.shown}"
             ctx.set_live({"url": url, "status": status})
             ctx.progress(0.0, f"viser {url} | {status}")

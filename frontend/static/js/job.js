@@ -45,7 +45,8 @@ function watchJob(id, { onUpdate = () => {}, onDone = () => {}, name = `Job ${id
 }
 
 // Show `job` in the pieces under `root` that are there: the progress bar and its percent,
-// `.job-state`, and `.job-line` (the message, or the last error line once it failed).
+// `.job-state`, and `.job-line` (the message, the last error line once it failed, or why a
+// queued job waits: "waiting for a session slot: 2 of 2 in use").
 function showJob(root, job) {
   const pct = Math.round((job.progress || 0) * 100);
   root.dataset.state = job.state;
@@ -60,7 +61,10 @@ function showJob(root, job) {
   const state = root.querySelector(".job-state");
   if (state) { state.textContent = job.state; state.className = `job-state state ${job.state}`; }
   const line = root.querySelector(".job-line");
-  if (line) line.textContent = job.state === "failed" ? lastErrorLine(job) : job.message || "";
+  if (line) {
+    line.textContent = job.state === "failed" ? lastErrorLine(job)
+      : (job.state === "queued" && job.waiting) || job.message || "";
+  }
 }
 
 // A table row for `job` from base.html's job-row template: label, progress, state, line.
@@ -92,6 +96,26 @@ async function launchJob(kind, params) {
     showNotice(`Could not launch ${kind}: ${err.message}`);
     return null;
   }
+}
+
+// Keep the teleop/replay session `id()` names alive while this page is open: a heartbeat
+// every `intervalMs` and, when the page goes away, a beacon that says so; the worker ends a
+// session whose page is gone (app/routes/teleop.py). `id()` may return null (no session).
+function keepSessionAlive(id, { intervalMs = 3000 } = {}) {
+  const url = (jobId, what) => `/api/teleop/sessions/${jobId}/${what}`;
+  const beat = () => {
+    const jobId = id();
+    if (jobId !== null && jobId !== undefined) api("POST", url(jobId, "heartbeat")).catch(() => {});
+  };
+  beat();
+  const timer = setInterval(beat, intervalMs);
+  window.addEventListener("pagehide", () => {
+    const jobId = id();
+    if (jobId !== null && jobId !== undefined) navigator.sendBeacon(url(jobId, "close"));
+  });
+  // a reloaded or restored (back/forward cache) page beats again at once
+  window.addEventListener("pageshow", (ev) => { if (ev.persisted) beat(); });
+  return { stop() { clearInterval(timer); } };
 }
 
 async function cancelJob(id) {

@@ -1,6 +1,7 @@
 // Replay page: open (or reuse) the worker's replay job of this episode, trial or hardware
-// session log, follow it, embed its viser view, close it. On a hardware trial: the hand label
-// form (POST /api/evals/{run}/trials/{i}/label).
+// session log, follow it, embed its viser view, close it (the job also ends once this page is
+// gone: heartbeats while open, a beacon on pagehide). On a hardware trial: the hand label form
+// (POST /api/evals/{run}/trials/{i}/label).
 "use strict";
 
 document.addEventListener("DOMContentLoaded", async () => {
@@ -39,8 +40,12 @@ document.addEventListener("DOMContentLoaded", async () => {
   try { opened = await api("POST", "/api/teleop/replays", target); }
   catch (err) { showNotice(err.message); return; }
   const jobId = opened.job.id;
+  const alive = keepSessionAlive(() => jobId);
   const session = () => api("GET", `/api/teleop/sessions/${jobId}`);
-  poll(session, { onValue: show, done: (s) => jobFinished(s.job) });
+  poll(session, {
+    onValue: show,
+    done: (s) => { const over = jobFinished(s.job); if (over) alive.stop(); return over; },
+  });
   stopBtn.addEventListener("click", async () => {
     await cancelJob(jobId);
     show(await session());

@@ -1,4 +1,5 @@
-// Teleop page: start/stop the worker's session job, follow its status, embed its viser view.
+// Teleop page: start/stop the worker's session job, follow its status (a queued one says why it
+// waits), embed its viser view, and keep the session alive while the page is open.
 "use strict";
 
 document.addEventListener("DOMContentLoaded", () => {
@@ -19,6 +20,7 @@ document.addEventListener("DOMContentLoaded", () => {
     if (!s) unembedViser(frame);
   }
   const refresh = async () => show(await api("GET", "/api/teleop/sessions"));
+  keepSessionAlive(() => current);
 
   document.getElementById("teleop-form").addEventListener("submit", async (ev) => {
     ev.preventDefault();
