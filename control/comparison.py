@@ -86,3 +86,26 @@ def run_label(run_id: int, policy_name: str | None, baseline: str | None,
         g = ex.get("guide") or {}
         parts.append(f"guide (scale {g.get('scale', '?')}, {g.get('schedule', 'all')})")
     return " · ".join([*parts, f"run {run_id}"])
+
+
+def hand_label_mark(
+    params: Mapping | None, summary: Mapping | None, n_trials: int | None = None
+) -> dict[str, Any] | None:
+    """How pages mark a run whose outcomes were labelled by hand (a hardware rollout,
+    control/hand_labels.py), None for a run judged in simulation: its labelled and total
+    trials, the badge ("hand-labelled (2 of 3 labelled)") and, while some trials await a
+    label, the note that its success counts only the labelled ones (the summary's counts and
+    rates are over the labelled trials, control/hand_labels.relabel)."""
+    if not (params or {}).get("labelled_by_hand"):
+        return None
+    sm = dict(summary or {})
+    hw = sm.get("hardware") or {}
+    labelled = int(hw.get("n_labelled", sm.get("n", 0)) or 0)
+    total = int(hw.get("n_trials", n_trials if n_trials is not None else labelled) or 0)
+    pending = max(0, total - labelled)
+    note = None
+    if pending:
+        note = (f"success counts only the {labelled} labelled of its {total} trials "
+                f"({pending} {'awaits' if pending == 1 else 'await'} a label)")  # fmt: skip
+    return {"labelled": labelled, "trials": total, "pending": pending,
+            "badge": f"hand-labelled ({labelled} of {total} labelled)", "note": note}  # fmt: skip

@@ -17,7 +17,7 @@ import numpy as np
 from pydantic import BaseModel, Field
 from sqlalchemy.orm import Session
 
-from control.comparison import summarize_across_policies
+from control.comparison import hand_label_mark, summarize_across_policies
 from control.glm import fit_binomial
 from control.models import Dataset, EvalRun, Job, JobState, Study
 from control.results import DatasetStats, RunSummary
@@ -210,6 +210,9 @@ def cell_report(cell: CellStatus, run: EvalRun | None) -> dict[str, Any]:
         force=force_row(sm),
         curvature=_corr((run.summary or {}).get("analysis")),
     )  # fmt: skip
+    mark = hand_label_mark(run.params, run.summary, run.n_trials)
+    if mark is not None:  # a hardware run: its success is over the labelled trials only
+        row["hand_labelled"] = mark
     return row
 
 

@@ -9,10 +9,11 @@ import json
 import sys
 from dataclasses import asdict
 
-from control.db import make_engine, make_session_factory, schema_present, session_scope
+from control.db import make_session_factory, session_scope
 from control.drop_regression import COVARIATES, DropRegression, drop_on_error
 from control.models import EvalRun
 from control.settings import Settings
+from worker.cli_analysis import migrated_engine
 
 
 def _report(fit: DropRegression | str) -> dict:
@@ -32,11 +33,9 @@ def _fit(trials: list, covariate: str) -> DropRegression | str:
 
 def _cmd_drops(args: argparse.Namespace) -> int:
     covariates = args.covariate or ["pos_cm_mean", "rot_deg_mean"]
-    settings = Settings()
-    if not schema_present(settings.db_url):
-        print("error: database not migrated: run `python -m app migrate`", file=sys.stderr)
+    engine = migrated_engine(Settings())
+    if engine is None:
         return 2
-    engine = make_engine(settings.db_url)
     runs: list[dict] = []
     pooled: list = []
     try:

@@ -21,6 +21,39 @@ function levelsField(id) {
   });
 }
 
+// The `execution` axis: one option per ticked row ({mode, its fields, name when typed}), or
+// undefined when none is ticked, so the body has no `execution` key and plans as without the
+// axis. Each ticked row's inputs get the loc the server names them by (`execution.2.name`).
+function executionAxis() {
+  const options = [];
+  for (const row of document.querySelectorAll("#exec-axis .exec-option")) {
+    row.removeAttribute("data-loc");
+    row.querySelectorAll("[data-field]").forEach((el) => el.removeAttribute("data-loc"));
+    if (!row.querySelector(".exec-on").checked) continue;
+    const i = options.length;
+    const opt = { mode: row.dataset.mode };
+    if (row.dataset.interpolation !== undefined) opt.project_interpolation = row.dataset.interpolation === "true";
+    row.dataset.loc = `execution.${i}`;
+    for (const el of row.querySelectorAll("[data-field]")) {
+      el.dataset.loc = `execution.${i}.${el.dataset.field}`;
+      const value = el.value.trim();
+      if (el.dataset.field === "name") { if (value) opt.name = value; } else {
+        opt[el.dataset.field] = el.type === "number" ? numberOrText(value) : value;
+      }
+    }
+    options.push(opt);
+  }
+  return options.length ? options : undefined;
+}
+
+// An unticked row's fields are disabled: they say what the option would take, not what is sent.
+function showExecutionRows() {
+  for (const row of document.querySelectorAll("#exec-axis .exec-option")) {
+    const on = row.querySelector(".exec-on").checked;
+    row.querySelectorAll("[data-field]").forEach((el) => { el.disabled = !on; });
+  }
+}
+
 function studyDefinition() {
   const kind = field("src-kind");
   const source = kind === "generate"
@@ -41,6 +74,7 @@ function studyDefinition() {
       max_duration_s: numberOrText(field("eval-duration")),
     },
     analysis: document.getElementById("study-analysis").checked,
+    execution: executionAxis(),
   };
 }
 
@@ -58,9 +92,10 @@ function showFieldError(el, text) {
 }
 
 // The form element an error item names: its loc without "body" and the source's kind tag,
-// then ever shorter prefixes ("levels.eta" -> "levels"); `fallback` when none matches.
+// then ever shorter prefixes ("execution.1.name" -> "execution.1" -> "execution",
+// "levels.0.eta" -> "levels"); `fallback` when none matches.
 function elementFor(loc, fallback) {
-  const path = loc.filter((p) => typeof p === "string" && p !== "body");
+  const path = loc.filter((p) => p !== "body").map(String);
   if (path[0] === "source" && ["generate", "dataset"].includes(path[1])) path.splice(1, 1);
   for (let k = path.length; k > 0; k -= 1) {
     const el = document.querySelector(`#study-form [data-loc~="${path.slice(0, k).join(".")}"]`);
@@ -97,6 +132,8 @@ document.addEventListener("DOMContentLoaded", () => {
   };
   kind.addEventListener("change", showSource);
   showSource();
+  document.querySelectorAll("#exec-axis .exec-on").forEach((box) => box.addEventListener("change", showExecutionRows));
+  showExecutionRows();
 
   document.getElementById("study-form").addEventListener("submit", (ev) => {
     ev.preventDefault();

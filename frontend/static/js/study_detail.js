@@ -24,6 +24,19 @@ function force(c) {
   const f = c.force || {};
   return f.n_knots ? `${fmt(f.mean, 2)}; ${fmt(f.peak_median, 1)} / ${fmt(f.peak_max, 1)}` : "—";
 }
+// A run labelled by hand (hardware rollout): its badge from the report, "" otherwise.
+function handBadge(c) {
+  const m = c.hand_labelled;
+  return m ? ` <span class="hand-label-badge" style="border:1px solid var(--line);border-radius:9px;padding:0 6px;font-size:12px;white-space:nowrap">${escapeHtml(m.badge)}</span>` : "";
+}
+// Under the outcome table: per hand-labelled cell with unlabelled trials, the report's note
+// that its success counts only the labelled ones.
+function showHandNotes(cells) {
+  const notes = cells.filter((c) => c.hand_labelled && c.hand_labelled.note);
+  const el = document.getElementById("hand-label-notes");
+  el.innerHTML = notes.map((c) => `<li data-cell="${escapeHtml(cellKey(c))}">${escapeHtml(cellKey(c))} (run ${c.run_id}): ${escapeHtml(c.hand_labelled.note)}</li>`).join("");
+  el.hidden = !notes.length;
+}
 function rows(list, render) { return list.map((x) => `<tr>${render(x)}</tr>`).join(""); }
 
 function showStage(td, state, href, label) {
@@ -87,15 +100,16 @@ function showFigures(figs, nDone) {
 function showTables(report) {
   const done = report.cells.filter((c) => c.n_trials);
   document.querySelector("#outcomes-table tbody").innerHTML = rows(done, (c) => cellHead(c)
-    + `<td>${c.n_trials}</td><td>${["I", "II", "III", "IV"].map((o) => c.outcomes[o]).join("/")}</td>`
+    + `<td class="trials">${c.n_trials}${handBadge(c)}</td><td>${["I", "II", "III", "IV"].map((o) => c.outcomes[o]).join("/")}</td>`
     + `<td>${rate(c, "binary_success")}</td><td>${rate(c, "full_success")}</td>`);
+  showHandNotes(report.cells);
   document.querySelector("#table1 tbody").innerHTML = rows(
     Object.entries(report.table1).filter(([, v]) => v), ([lv, v]) => `<td>${escapeHtml(lv)}</td>`
     + `<td>${v.episodes}</td><td>${fmt(v.pos_err_cm)} ± ${fmt(v.pos_err_cm_std)}</td>`
     + `<td>${fmt(v.rot_err_deg)} ± ${fmt(v.rot_err_deg_std)}</td>`
     + `<td>${fmt(v.measured_pos_err_cm)}</td><td>${fmt(v.measured_rot_err_deg)}</td>`);
   document.querySelector("#table2 tbody").innerHTML = rows(done.filter((c) => c.knot_pos_cm),
-    (c) => cellHead(c) + `<td>${rate(c, "binary_success")}</td><td>${dist(c.knot_pos_cm)}</td><td>${dist(c.knot_rot_deg)}</td>`
+    (c) => cellHead(c) + `<td class="binary">${rate(c, "binary_success")}${handBadge(c)}</td><td>${dist(c.knot_pos_cm)}</td><td>${dist(c.knot_rot_deg)}</td>`
       + `<td>${fmt((c.command_pos_cm || {}).mean, 4)} / ${fmt((c.command_pos_cm || {}).max)}</td><td class="force">${force(c)}</td>`);
   const corr = (c, k) => { const v = c.curvature[k] || {}; return `<td>${fmt(v.statistic)} ${interval(v)}</td>`; };
   const js = (c, k) => { const v = c.curvature[k] || {}; return `<td>${fmt(v.js, 4)} (${fmt(v.pvalue)})</td>`; };
