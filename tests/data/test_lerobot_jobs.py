@@ -56,6 +56,14 @@ def _run(queue, workers, kind: str, params: dict):  # noqa: ANN202
 
 def test_export_then_import_gives_the_same_dataset(settings, queue, workers, live_app):
     src_id = add_dataset(settings, "cams", CAMS, include=(True, False, True))
+    labels = {0: {"outcome_manual": "II", "tags": ["wobbly", "push"], "note": "left slipped"},
+              2: {"outcome_manual": None, "tags": [], "note": ""}}  # fmt: skip
+    engine = make_engine(settings.db_url)
+    with session_scope(make_session_factory(engine)) as s:
+        for e in s.scalars(select(Episode).where(Episode.dataset_id == src_id)):
+            for k, v in labels.get(e.index, {}).items():
+                setattr(e, k, v)
+    engine.dispose()
     job = _run(queue, workers, "export_lerobot", {"dataset_id": src_id})
     assert job.state == "succeeded", job.error
     res = job.result
@@ -78,9 +86,12 @@ def test_export_then_import_gives_the_same_dataset(settings, queue, workers, liv
         new = s.get(Dataset, imp.result["dataset_id"])
         rows = list(s.scalars(select(Episode).where(Episode.dataset_id == new.id)))
         assert new.kind == "imported" and new.world == src.world  # the export carried it
-        assert [e.length for e in sorted(rows, key=lambda e: e.index)] == [
-            e.length for e in src.episodes if e.include
-        ]
+        rows.sort(key=lambda e: e.index)
+        assert [e.length for e in rows] == [e.length for e in src.episodes if e.include]
+        # the labels a user gave travel with the export (constraint_lab/labels) and come back
+        for e, i_src in zip(rows, [0, 2], strict=True):
+            assert {k: getattr(e, k) for k in labels[i_src]} == labels[i_src], e.index
+            assert e.include is True and e.outcome_auto == "I"
         src_path, new_path = src.store_path, new.store_path
     engine.dispose()
     a = EpisodeStore.open(settings.data_dir / src_path)

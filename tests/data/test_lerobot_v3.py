@@ -317,3 +317,24 @@ def test_checker_names_what_is_broken(exported, tmp_path, case):
         check_layout(broken)
     assert expected in str(err.value)
     assert validate_layout(exported) == []  # the original is untouched
+
+
+@pytest.mark.parametrize(
+    ("labels", "field"),
+    [
+        ({"outcome_manual": "V"}, "outcome_manual"),
+        ({"include": "yes"}, "include"),
+        ({"tags": "push"}, "tags"),
+        ({"tags": [1]}, "tags"),
+        ({"note": 3}, "note"),
+        ({"owner": "me"}, "keys among"),
+        (["II"], "an object"),
+    ],
+)
+def test_imported_labels_are_checked_and_refusals_name_the_field(labels, field):
+    from worker.data.lerobot_v3 import checked_labels
+
+    with pytest.raises(ValueError, match=f"episode 4: constraint_lab/labels.*{field}"):
+        checked_labels(labels, 4)
+    good = {"outcome_manual": "III", "include": False, "tags": ["push"], "note": "slipped"}
+    assert checked_labels(good, 4) == good

@@ -10,7 +10,8 @@ Mapping (store key -> feature): ``actions`` -> ``action``; ``joints`` + ``prev_g
 ``cam_<x>`` -> ``observation.images.<x>`` (an MP4 per camera); any other key ``k`` ->
 ``observation.<k>`` (flattened). Dtypes are kept, so the round trip is exact; info.json's
 ``constraint_lab`` block records the mapping, episode attributes travel in the episodes
-parquet's ``constraint_lab/attrs`` column (JSON).
+parquet's ``constraint_lab/attrs`` column (JSON), and the labels a user gave (manual outcome,
+include, tags, note) in its ``constraint_lab/labels`` column (JSON; absent when none were given).
 """
 
 from __future__ import annotations
@@ -28,7 +29,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from control.job_kinds import LEROBOT_TASK
-from control.vocab import ACTIONS, ARM_NAMES, OBS_BOX_POSE, OBS_JOINTS, OBS_PREV_GRIP
+from control.vocab import ACTIONS, ARM_NAMES, OBS_BOX_POSE, OBS_JOINTS, OBS_PREV_GRIP, OUTCOMES
 from worker.data.artifacts import write_atomic
 from worker.data.store import IMAGE_PREFIX, EpisodeStore, is_image_key
 from worker.data.video import CODECS, VideoWriter, read_video
@@ -41,6 +42,8 @@ EPISODES_PATH = "meta/episodes/chunk-{chunk_index:03d}/file-{file_index:03d}.par
 INFO, STATS, TASKS = "meta/info.json", "meta/stats.json", "meta/tasks.parquet"
 EXT = "constraint_lab"  # our block in info.json and our column prefix
 ATTRS_COLUMN = f"{EXT}/attrs"
+LABELS_COLUMN = f"{EXT}/labels"
+LABEL_KEYS = ("outcome_manual", "include", "tags", "note")  # what a user edits on an episode
 IMAGE_FEATURE_PREFIX = "observation.images."
 DEFAULT_TASK = LEROBOT_TASK
 ROBOT_TYPE = "bimanual_kuka_iiwa14"
@@ -299,8 +302,10 @@ def export_lerobot(
     options: ExportOptions | None = None,
     dataset_attrs: dict[str, Any] | None = None,
     progress: ProgressFn | None = None,
+    labels: Sequence[dict[str, Any]] | None = None,
 ) -> dict[str, Any]:
     """Write `source` (a store or view) as a LeRobot v3 dataset at `out` (must not exist).
+    `labels`: one dict of LABEL_KEYS per episode of `source`, in its order (the DB's labels).
 
     The layout is built in a temporary sibling folder and renamed into place at the end, so
     `out` either holds a whole export or does not exist. Returns a summary (counts, files).
@@ -313,11 +318,13 @@ def export_lerobot(
         raise ValueError("the source has no episodes to export")
     if opts.video_codec not in CODECS:
         raise ValueError(f"video_codec: one of {sorted(CODECS)}, not {opts.video_codec!r}")
+    if labels is not None and len(labels) != source.n_episodes:
+        raise ValueError(f"labels: {len(labels)} for {source.n_episodes} episodes")
     tmp = out.with_name(f".{out.name}.tmp-{os.getpid()}")
     shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir(parents=True)
     try:
-        summary = _write_layout(source, tmp, opts, dataset_attrs or {}, progress)
+        summary = _write_layout(source, tmp, opts, dataset_attrs or {}, progress, labels)
         os.replace(tmp, out)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
@@ -331,6 +338,7 @@ def _write_layout(
     opts: ExportOptions,
     dataset_attrs: dict[str, Any],
     progress: ProgressFn | None,
+    labels: Sequence[dict[str, Any]] | None = None,
 ) -> dict[str, Any]:
     features = plan_features(source)
     lowdim = [f for f in features.values() if not f.is_video]
@@ -412,6 +420,10 @@ def _write_layout(
                 row[f"videos/{f.name}/to_timestamp"] = (start + T) / fps
             row["meta/episodes/chunk_index"], row["meta/episodes/file_index"] = 0, 0
             row[ATTRS_COLUMN] = json.dumps(source.episode_attrs(e), separators=(",", ":"))
+            if labels is not None:
+                row[LABELS_COLUMN] = json.dumps(
+                    {k: labels[e][k] for k in LABEL_KEYS if k in labels[e]}, separators=(",", ":")
+                )
             episode_rows.append(row)
             global_index += T
             if progress is not None:
@@ -541,6 +553,25 @@ def column_values(table: pa.Table, name: str) -> np.ndarray:
     return col.to_numpy(zero_copy_only=False)
 
 
+def checked_labels(labels: Any, episode: int) -> dict[str, Any]:
+    """An imported episode's labels, refused (ValueError naming the field) unless they have the
+    shapes the dataset page writes: they come from a file a user supplied."""
+    where = f"episode {episode}: {LABELS_COLUMN}"
+    if not isinstance(labels, dict) or set(labels) - set(LABEL_KEYS):
+        raise ValueError(f"{where} must be an object with keys among {list(LABEL_KEYS)}")
+    outcome = labels.get("outcome_manual")
+    if outcome is not None and outcome not in OUTCOMES:
+        raise ValueError(f"{where}.outcome_manual must be one of {list(OUTCOMES)} or null")
+    if "include" in labels and not isinstance(labels["include"], bool):
+        raise ValueError(f"{where}.include must be true or false")
+    tags = labels.get("tags", [])
+    if not isinstance(tags, list) or not all(isinstance(t, str) for t in tags):
+        raise ValueError(f"{where}.tags must be a list of strings")
+    if not isinstance(labels.get("note", ""), str):
+        raise ValueError(f"{where}.note must be a string")
+    return dict(labels)
+
+
 def import_lerobot(
     root: Path,
     store_path: Path,
@@ -591,6 +622,8 @@ def import_lerobot(
                     data[p.key] = values[:, p.start : p.stop].astype(p.dtype).reshape(T, *p.shape)
             own = row.get(ATTRS_COLUMN)
             attrs = json.loads(own) if own else {"tasks": row.get("tasks"), "source": "lerobot"}
+            if row.get(LABELS_COLUMN):
+                attrs["labels"] = checked_labels(json.loads(row[LABELS_COLUMN]), n)
             store.append_episode(data, attrs)
             if progress is not None:
                 progress((n + 1) / len(episodes), f"{n + 1}/{len(episodes)} episodes")

@@ -92,7 +92,8 @@ def _length(store: EpisodeStore, i: int) -> int:
 def _episode_row(dataset_id: int, index: int, length: int, attrs: dict[str, Any]) -> Episode:
     """The DB row of a stored episode. A demonstration that failed (outcome other than I) is
     kept for inspection but excluded from training views, as the study trains on successful
-    demonstrations only; relabelling it on the dataset page re-includes it."""
+    demonstrations only; relabelling it on the dataset page re-includes it. An imported
+    episode's `labels` (what a user set before the export) are restored."""
     outcome = (attrs.get("outcome") or {}).get("outcome")
     tags = ["push"] if attrs.get("pushed") else []
     if attrs.get("perturbation"):
@@ -103,14 +104,17 @@ def _episode_row(dataset_id: int, index: int, length: int, attrs: dict[str, Any]
                   "source_episode", "transport_error", "duration")
         if k in attrs
     }  # fmt: skip
+    labels = attrs.get("labels") or {}
     return Episode(
         dataset_id=dataset_id,
         index=index,
         length=length,
         seed=attrs.get("seed"),
         outcome_auto=outcome,
-        include=outcome in (None, "I"),
-        tags=tags,
+        outcome_manual=labels.get("outcome_manual"),
+        include=labels.get("include", outcome in (None, "I")),
+        tags=labels.get("tags", tags),
+        note=labels.get("note", ""),
         attrs={**keep, "store_index": index},
     )
 

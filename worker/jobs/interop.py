@@ -62,8 +62,13 @@ def _zip_folder(folder: Path, archive: Path) -> None:
 
 def run_export_lerobot(ctx: JobContext, params: ExportLerobotParams) -> dict[str, Any]:
     with session_scope(ctx.sessions) as s:
-        ds, view, _rows = open_dataset(s, ctx.data_dir, params.dataset_id)
+        ds, view, rows = open_dataset(s, ctx.data_dir, params.dataset_id)
         name, world = ds.name, ds.world
+        labels = [
+            {"outcome_manual": e.outcome_manual, "include": e.include, "tags": list(e.tags or []),
+             "note": e.note or ""}
+            for e in rows
+        ]  # fmt: skip
         attrs = {"name": ds.name, "kind": ds.kind, "dataset_id": ds.id, "world": ds.world}
     out_root = job_dir(ctx)
     shutil.rmtree(out_root, ignore_errors=True)  # a retried job starts over
@@ -73,7 +78,7 @@ def run_export_lerobot(ctx: JobContext, params: ExportLerobotParams) -> dict[str
     def progress(fraction: float, message: str) -> None:
         ctx.progress(0.9 * fraction, message)
 
-    summary = export_lerobot(view, folder, options, attrs, progress)
+    summary = export_lerobot(view, folder, options, attrs, progress, labels)
     ctx.progress(0.92, "checking the layout", force=True)
     check_layout(folder)  # an export that the checker refuses is a failed job
     archive = folder.with_suffix(".zip")
