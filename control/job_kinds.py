@@ -331,6 +331,9 @@ class HardwareSessionParams(JobParams):
     velocity_scale: float = Field(default=1.0, gt=0.0, le=1.0)
     realtime_priority: int | None = Field(default=None, ge=1, le=99)
     max_duration_s: float = Field(default=3600.0, ge=1.0, le=86_400.0)
+    # longer than teleop's: hold and rollout have no viser client to cover a background tab,
+    # whose timers Chrome slows to one a minute; a closed page still ends it in seconds
+    heartbeat_timeout_s: float = Field(default=90.0, ge=2.0, le=3600.0, description=PAGE_DOC)
     # teleop
     dataset_name: DatasetName = "hardware-teleop"
     teleop_hz: float = Field(default=200.0, ge=50.0, le=200.0, description="control ticks/s")

@@ -7,6 +7,7 @@ waits ("waiting for a session slot: 1 of 2 in use"). The app never imports viser
 The teleop and replay pages keep their session alive: `POST .../heartbeat` every few seconds
 and, on `pagehide`, a beacon to `POST .../close`; both go to `JobQueue.page_seen`, and the
 worker ends a session whose page went away (worker/jobs/teleop.py, `heartbeat_timeout_s`).
+The Hardware page beats to the same two routes for its `hardware_session` job.
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ from control.queue import JobNotFound
 router = APIRouter(tags=["teleop"])
 KINDS = ("teleop_session", "teleop_replay")
 SessionKind = Literal["teleop_session", "teleop_replay"]
+PAGE_KINDS = (*KINDS, "hardware_session")  # the sessions whose page beats (heartbeat, close)
 
 
 class SessionPublic(BaseModel):
@@ -72,13 +74,13 @@ def list_sessions(
     return with_waiting(request, queue, sorted(jobs, key=lambda j: -j.id))
 
 
-def session_job(queue: QueueDep, job_id: int) -> Job:
-    """The teleop or replay job `job_id`; 404 for any other job."""
+def session_job(queue: QueueDep, job_id: int, kinds: tuple[str, ...] = KINDS) -> Job:
+    """The job `job_id` if it is of one of `kinds` (teleop or replay); 404 for any other."""
     try:
         job = queue.get(job_id)
     except JobNotFound:
         job = None
-    if job is None or job.kind not in KINDS:
+    if job is None or job.kind not in kinds:
         raise problem(404, f"teleop session {job_id} not found", ["path", "job_id"])
     return job
 
@@ -95,7 +97,7 @@ def get_session(request: Request, job_id: PathId, queue: QueueDep) -> SessionPub
 def session_heartbeat(request: Request, job_id: PathId, queue: QueueDep) -> SessionPublic:
     """The session's page is still open: the worker ends a session whose page sent none for
     its `heartbeat_timeout_s` (and has no viser client). A finished job is shown as it is."""
-    session_job(queue, job_id)
+    session_job(queue, job_id, PAGE_KINDS)
     return with_waiting(request, queue, [queue.page_seen(job_id)])[0]
 
 
@@ -105,7 +107,7 @@ def session_heartbeat(request: Request, job_id: PathId, queue: QueueDep) -> Sess
 def session_close(request: Request, job_id: PathId, queue: QueueDep) -> SessionPublic:
     """The page goes away (`navigator.sendBeacon` on pagehide): unless another page of the
     session beats within a few seconds (a reload), the worker ends it."""
-    session_job(queue, job_id)
+    session_job(queue, job_id, PAGE_KINDS)
     return with_waiting(request, queue, [queue.page_seen(job_id, closing=True)])[0]
 
 

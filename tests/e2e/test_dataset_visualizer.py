@@ -74,6 +74,14 @@ def _layout_boxes(page, plot_id: str) -> dict:
     )
 
 
+def _error_traces(page) -> list[dict]:
+    """Name, dash style and y values of the constraint-error plot's traces, as drawn."""
+    return page.evaluate(
+        "() => document.getElementById('plot-error').data.map(t =>"
+        " ({ name: t.name, dash: t.line.dash, y: t.y }))"
+    )
+
+
 def _overlap(a: list[float], b: list[float]) -> bool:
     return a[0] < b[2] and b[0] < a[2] and a[1] < b[3] and b[1] < a[3]
 
@@ -103,8 +111,24 @@ def test_scrubber_moves_frames_and_every_cursor(settings, live_app, browser_page
     assert page.locator("#episode-title").inner_text() == "Episode 0"
     assert page.locator("#episodes-table tr.selected td").first.inner_text() == "0"
     # small multiples: 7 joints per arm, position and orientation error, curvature on a log axis
-    for pid, n in zip(PANELS, (7, 7, 2, 1), strict=True):
+    for pid, n in zip(PANELS, (7, 7, 4, 1), strict=True):
         assert page.locator(f"#{pid} .scatterlayer .trace").count() == n, pid
+    # constraint error: measured solid, commanded dashed, each the summary's own series
+    traces = _error_traces(page)
+    s0 = summaries[0]
+    assert [(t["name"], t["dash"]) for t in traces] == [
+        ("measured pos", "solid"),
+        ("measured rot", "solid"),
+        ("cmd pos", "dash"),
+        ("cmd rot", "dash"),
+    ]
+    assert [t["y"] for t in traces] == [
+        s0["measured_pos_err_cm"],
+        s0["measured_rot_err_deg"],
+        s0["pos_err_cm"],
+        s0["rot_err_deg"],
+    ]
+    assert page.locator(".series-missing[data-for='plot-error']").is_hidden()
     legend = page.evaluate(
         "() => [...document.querySelectorAll('#plot-arm-left .legendtext')].map(t => t.textContent)"
     )
@@ -266,3 +290,25 @@ def test_an_episode_without_transport_or_curvature_says_which(settings, live_app
         .startswith("Episode 0 has no curvature")
     )
     assert page.locator(".series-missing[data-for='plot-arm-left']").is_hidden()
+
+
+def test_an_old_summary_shows_the_commanded_error_and_says_why(settings, live_app, browser_page):
+    ds_id = add_dataset(settings, "viz-old", CAMS, include=(True,))
+    store = EpisodeStore.open(settings.data_dir / "datasets/viz-old/store.zarr")
+    summary = episode_summary(store.episode(0), store.episode_attrs(0), HZ)
+    del summary["measured_pos_err_cm"], summary["measured_rot_err_deg"]
+    artifacts.save_summary(store.path, 0, summary)
+    page = browser_page
+    page.goto(f"{live_app.url}/datasets/{ds_id}")
+    page.wait_for_selector("#plot-error .main-svg", timeout=30_000)
+    assert page.locator("#plot-error .scatterlayer .trace").count() == 2
+    traces = _error_traces(page)
+    assert [(t["name"], t["dash"]) for t in traces] == [
+        ("cmd pos", "dash"),
+        ("cmd rot", "dash"),
+    ]
+    assert traces[0]["y"] == summary["pos_err_cm"]
+    note = page.locator(".series-missing[data-for='plot-error']")
+    assert note.inner_text().startswith(
+        "Episode 0's summary was written before the measured error was added to it"
+    )

@@ -91,9 +91,11 @@ def test_delete_is_refused_while_something_depends_on_it(system, browser_page):
     )
     spare = add_dataset(settings, "spare", (), include=(True,))
     page = browser_page
-    page.on("dialog", lambda d: d.accept())
+    dialogs: list[str] = []  # the confirmation is in the page now, never a browser dialog
+    page.on("dialog", lambda d: (dialogs.append(d.message), d.dismiss()))
     page.goto(f"{system.url}/datasets")
     page.locator(f"tr[data-dataset-id='{used}'] .ds-delete").click()
+    page.locator(f"tr[data-dataset-id='{used}'] .lc-confirm-yes").click()
     notice = page.locator("#notice")
     notice.wait_for(state="visible", timeout=10_000)
     assert f"is used by policy {policy} 'pol-a'" in notice.inner_text()
@@ -104,8 +106,10 @@ def test_delete_is_refused_while_something_depends_on_it(system, browser_page):
     r = httpx.delete(f"{system.url}/api/datasets/{spare}")
     assert r.status_code == 409 and r.json()["detail"][0]["loc"] == ["query", "confirm"]
     page.locator(f"tr[data-dataset-id='{spare}'] .ds-delete").click()
+    page.locator(f"tr[data-dataset-id='{spare}'] .lc-confirm-yes").click()
     page.wait_for_selector("#notice.info", timeout=10_000)
     assert "deleted" in page.locator("#notice").inner_text()
     assert page.locator(f"tr[data-dataset-id='{spare}']").count() == 0
     assert not (settings.data_dir / "datasets/spare").exists()
+    assert dialogs == []
     screenshot(page, "datasets_delete_refused")

@@ -148,3 +148,60 @@ def test_delete_is_refused_in_the_page_then_goes_in_order(system, browser_page):
     assert page.locator(f"tr[data-dataset-id='{ds}']").count() == 0
     assert not (settings.data_dir / "datasets" / "trained-on").exists()
     screenshot(page, "lifecycle_deleted")
+
+
+def test_the_list_asks_in_the_page_and_says_when_all_are_archived(system, browser_page):
+    settings = Settings(data_dir=system.data_dir)
+    used = add_dataset(settings, "list-used", (), include=(True,))
+    spare = add_dataset(settings, "list-spare", (), include=(True,))
+    policy = _add(settings, Policy(name="pol-list", preset="smoke", config={}, dataset_id=used))
+    page = browser_page
+    page.on("dialog", lambda d: pytest.fail(f"unexpected dialog: {d.message}"))
+    page.goto(f"{system.url}/datasets")
+
+    def row(ds: int):  # noqa: ANN202
+        return page.locator(f"tr[data-dataset-id='{ds}']")
+
+    # a row's delete asks in the page; "keep it" keeps it
+    row(spare).locator(".ds-delete").click()
+    bar = row(spare).locator(".lc-confirm")
+    assert bar.is_visible()
+    assert bar.inner_text().startswith(
+        f"Delete dataset {spare} “list-spare” and its files for good?"
+    )
+    row(spare).locator(".lc-confirm-no").click()
+    assert bar.is_hidden() and row(spare).count() == 1
+    # a refusal names the dependant in the page notice, and the row stays
+    row(used).locator(".ds-delete").click()
+    row(used).locator(".lc-confirm-yes").click()
+    assert f"is used by policy {policy} 'pol-list'" in _notice(page)
+    assert row(used).count() == 1 and row(used).locator(".lc-confirm").is_hidden()
+    # confirmed: the list again, saying so; row and files gone
+    row(spare).locator(".ds-delete").click()
+    row(spare).locator(".lc-confirm-yes").click()
+    page.wait_for_selector("#notice.info", timeout=10_000)
+    assert f"Dataset {spare} “list-spare” deleted" in _notice(page)
+    assert row(spare).count() == 0 and row(used).count() == 1
+    assert httpx.get(f"{system.url}/api/datasets/{spare}").status_code == 404
+    assert not (settings.data_dir / "datasets" / "list-spare").exists()
+
+    # every dataset archived: the empty list says so and links to them
+    other = add_dataset(settings, "list-other", (), include=(True,))
+    for ds in (used, other):
+        assert httpx.post(f"{system.url}/api/datasets/{ds}/archive").status_code == 200
+    page.goto(f"{system.url}/datasets")
+    empty = page.locator("#datasets-empty")
+    page.wait_for_selector("#empty-show-archived", timeout=10_000)
+    assert empty.inner_text() == "All 2 datasets are archived — show archived"
+    page.click("#empty-show-archived")
+    page.wait_for_selector(f"tr[data-dataset-id='{used}'] .archived-badge", timeout=10_000)
+    assert row(other).count() == 1
+    screenshot(page, "lifecycle_list_all_archived")
+    # one dataset, archived
+    for ds in (used, other):
+        httpx.post(f"{system.url}/api/datasets/{ds}/unarchive")
+    assert httpx.delete(f"{system.url}/api/datasets/{other}?confirm=true").status_code == 204
+    httpx.post(f"{system.url}/api/datasets/{used}/archive")
+    page.goto(f"{system.url}/datasets")
+    page.wait_for_selector("#empty-show-archived", timeout=10_000)
+    assert empty.inner_text() == "The only dataset is archived — show archived"

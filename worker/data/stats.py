@@ -69,16 +69,23 @@ def episode_transport_error(data: dict[str, np.ndarray]) -> dict[str, dict[str, 
 
 
 def episode_summary(data: dict[str, np.ndarray], attrs: dict[str, Any], hz: float) -> dict:
-    """What the dataset page plots: joints and the commanded X_LR error over time."""
+    """What the dataset page plots: joints, and the X_LR error over time, commanded and
+    measured. The pose lock keeps the commanded error exact, so only the measured one (the same
+    per-sample errors as Table I's measured column) shows the tracking error during transport;
+    samples outside a transport are 0."""
     q = np.asarray(data[ACTIONS])[:, :14]
     T = len(q)
-    pos = np.zeros(T)
-    rot = np.zeros(T)
     lock = np.asarray(data[TELEOP_LOCK], dtype=bool)
-    for a, b in transport_mask(action_lock(lock)):
-        X = X_LR_batch(q[a:b])
-        p, r = pose_error(np.broadcast_to(X[0], X.shape), X)
-        pos[a:b], rot[a:b] = p * 100, np.degrees(r)
+    series: dict[str, list[float]] = {}
+    for prefix, key, mask in (
+        ("", ACTIONS, action_lock(lock)),
+        ("measured_", OBS_JOINTS, lock),
+    ):
+        pos, rot = np.zeros(T), np.zeros(T)
+        # transport_errors yields the locked samples in time order, so they scatter back by mask.
+        pos[mask], rot[mask] = transport_errors(np.asarray(data[key])[:, :14], mask)
+        series[f"{prefix}pos_err_cm"] = (pos * 100).round(6).tolist()
+        series[f"{prefix}rot_err_deg"] = np.degrees(rot).round(6).tolist()
     from worker.analysis.trajectory import episode_curvature
 
     K = np.asarray(episode_curvature(q, lock)["K"])
@@ -86,8 +93,7 @@ def episode_summary(data: dict[str, np.ndarray], attrs: dict[str, Any], hz: floa
         "t": (np.arange(T) / hz).round(4).tolist(),
         "K": [float(f"{k:.5g}") for k in K],
         OBS_JOINTS: np.asarray(data[OBS_JOINTS]).round(5).tolist(),
-        "pos_err_cm": pos.round(6).tolist(),
-        "rot_err_deg": rot.round(6).tolist(),
+        **series,
         "lock_intervals": attrs.get("lock_intervals", []),
         "outcome": (attrs.get("outcome") or {}).get("outcome"),
     }

@@ -8,6 +8,11 @@ the next beat (within about 0.1 s) e-stops the robot, waits for the hold, and cl
 ends cancelled. A watchdog e-stop leaves the job running in e-stop, for the page to show, until
 it is stopped. The session's LCM log is `data_dir/hardware/session_<job id>.lcmlog`.
 
+The Hardware page keeps its session alive as the teleop and replay pages do (heartbeats, a
+close beacon; `PageWatch` of worker/jobs/teleop.py). Once a page has beaten and then gone, the
+session ends as a cancel would (e-stop, arms held, connector closed), but succeeded, with
+`stopped: "closed: page gone"`: nobody is left at the dashboard's e-stop.
+
 Modes (`HardwareSessionParams.mode`):
 - hold: the measured pose is held; nothing moves the arms.
 - teleop: the browser teleop of `worker/teleop` on the real arms (a viser view, the lock and
@@ -21,6 +26,7 @@ Modes (`HardwareSessionParams.mode`):
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -39,11 +45,29 @@ from worker.hardware.isolated import IsolatedLcmRobot
 from worker.hardware.lcm_robot import LcmRobotConfig, hand_labelled_verdict
 from worker.hardware.safety import EStopped, TargetJumpError
 from worker.jobs.context import JobCancelled, JobContext, JobInterrupted
+from worker.jobs.teleop import PAGE_GONE, PageWatch
 from worker.sim.scene import Q_HOME
 
 BEAT_S = 0.1
 Q_START = np.asarray(Q_HOME * 2)  # where every rollout trial starts
 DASHBOARD_ESTOP = "e-stop from the dashboard (job cancelled)"
+PAGE_GONE_ESTOP = "e-stop: the Hardware page was closed (session ended)"
+
+
+@dataclass
+class PageGuard:
+    """The page watch of one session: once the page is gone the robot is e-stopped (its arms
+    hold the measured pose), unless an e-stop already holds them, and stays reported gone."""
+
+    watch: PageWatch
+    robot: IsolatedLcmRobot
+
+    def gone(self, clients: int = 0) -> bool:
+        if not self.watch.gone(clients):
+            return False
+        if not self.robot.estopped:
+            self.robot.estop(PAGE_GONE_ESTOP)
+        return True
 
 
 def _config(params: HardwareSessionParams) -> LcmRobotConfig:
@@ -82,11 +106,19 @@ def _report(
 
 
 def _hold_and_report(
-    ctx: JobContext, robot: IsolatedLcmRobot, params: HardwareSessionParams, rel: str
-) -> None:
-    """Report the connector's state at 10 Hz until the duration is up; a cancel e-stops."""
+    ctx: JobContext,
+    robot: IsolatedLcmRobot,
+    params: HardwareSessionParams,
+    rel: str,
+    guard: PageGuard,
+) -> str:
+    """Report the connector's state at 10 Hz until the duration is up or the page is gone (the
+    stop reason); a cancel e-stops."""
     t0 = time.monotonic()
     while (elapsed := time.monotonic() - t0) < params.max_duration_s:
+        if guard.gone():
+            robot.wait_hold(1.0)
+            return PAGE_GONE
         live = live_state(robot, rel, params.simulated)
         try:
             _report(ctx, robot, live, elapsed / params.max_duration_s, live["status"])
@@ -94,6 +126,7 @@ def _hold_and_report(
             robot.wait_hold(1.0)
             raise
         time.sleep(BEAT_S)
+    return "max duration"
 
 
 def run_hardware_session(ctx: JobContext, params: HardwareSessionParams) -> dict[str, Any]:
@@ -108,13 +141,13 @@ def run_hardware_session(ctx: JobContext, params: HardwareSessionParams) -> dict
                   "mode": params.mode})  # fmt: skip
     ctx.progress(0.0, "connecting", force=True)
     with robot:
+        guard = PageGuard(PageWatch(ctx, params.heartbeat_timeout_s), robot)
         if params.mode == "teleop":
-            result = _teleop(ctx, robot, params, rel)
+            result = _teleop(ctx, robot, params, rel, guard)
         elif params.mode == "rollout":
-            result = _rollout(ctx, robot, params, rel)
+            result = _rollout(ctx, robot, params, rel, guard)
         else:
-            _hold_and_report(ctx, robot, params, rel)
-            result = {"stopped": "max duration"}
+            result = {"stopped": _hold_and_report(ctx, robot, params, rel, guard)}
         estop = robot.state()["estop"]
     report = session_log.check(session_log.read(ctx.data_dir / rel, config.suffixes),
                                config.suffixes)  # fmt: skip
@@ -133,9 +166,14 @@ def _hardware_marks(ctx: JobContext, params: HardwareSessionParams, rel: str) ->
 
 
 def _teleop(
-    ctx: JobContext, robot: IsolatedLcmRobot, params: HardwareSessionParams, rel: str
+    ctx: JobContext,
+    robot: IsolatedLcmRobot,
+    params: HardwareSessionParams,
+    rel: str,
+    guard: PageGuard,
 ) -> dict[str, Any]:
-    """Browser teleop of the real arms until the duration is up or the job is cancelled."""
+    """Browser teleop of the real arms until the duration is up, the job is cancelled or its
+    page is gone (a connected viser view counts as the page, as for simulated teleop)."""
     from control.vocab import ACTIONS
     from worker.jobs.teleop import _housekeeping, _Stopper, save_teleop_episode, start_viser
     from worker.sim.scene import Scene
@@ -174,13 +212,16 @@ def _teleop(
             st = session.status()
             live = live_state(robot, rel, params.simulated)
             line = st.line()
+            clients = len(server.get_clients())
             live.update(url=url, mode="teleop", teleop=line, enabled=st.enabled,
-                        clients=len(server.get_clients()), holds=session.holds)  # fmt: skip
+                        clients=clients, holds=session.holds)  # fmt: skip
             elapsed = time.monotonic() - t0
             _report(ctx, robot, live, elapsed / params.max_duration_s,
                     f"viser {url} | {live['status']} | {line}")  # fmt: skip
             if elapsed > params.max_duration_s:
                 stopper.stop("max duration")
+            elif guard.gone(clients):
+                stopper.stop(PAGE_GONE)
 
         def publish() -> None:
             place_arms(twin, robot.measured_joints(), robot.command[14:])
@@ -193,7 +234,7 @@ def _teleop(
         stopper.stop("loop ended")
         house.join(timeout=10)
         publisher.join(timeout=10)
-        if isinstance(stopper.error, JobCancelled | JobInterrupted):
+        if isinstance(stopper.error, JobCancelled | JobInterrupted) or stopper.reason == PAGE_GONE:
             robot.wait_hold(1.0)
         if stopper.error is not None:
             raise stopper.error
@@ -215,6 +256,7 @@ def _run_trial(
     policy,
     hz: float,
     time_limit: float,  # noqa: ANN001
+    guard: PageGuard,
 ) -> tuple[dict[str, np.ndarray], str]:
     """One rollout from where the arms are (`begin_episode` done): the policy's chunks through
     the episode loop at `hz`, knots and chunks recorded; (arrays, stop reason). A chunk counts
@@ -256,6 +298,9 @@ def _run_trial(
     while robot.time < time_limit - 1e-9:
         if ctx.cancelled.is_set() or ctx.stop_event.is_set():
             stop = "cancelled"
+            break
+        if guard.gone():
+            stop = PAGE_GONE
             break
         try:
             loop.tick(source)
@@ -327,7 +372,11 @@ def _wait_for_box(robot: IsolatedLcmRobot, box: dict, timeout: float = 5.0) -> N
 
 
 def _rollout(
-    ctx: JobContext, robot: IsolatedLcmRobot, params: HardwareSessionParams, rel: str
+    ctx: JobContext,
+    robot: IsolatedLcmRobot,
+    params: HardwareSessionParams,
+    rel: str,
+    guard: PageGuard,
 ) -> dict[str, Any]:
     """`n_trials` rollouts, each from the start pose, into a hand-labelled evaluation run."""
     from control.job_kinds import EvaluateParams
@@ -366,6 +415,9 @@ def _rollout(
         _report(ctx, robot, live, done / params.n_trials, f"{live['status']} | {line}")
 
     for i in range(params.n_trials):
+        if guard.gone():
+            stopped = PAGE_GONE
+            break
         seed = trial_seed(params.seed, i)
         box = None
         if params.simulated:  # the simulated cell places its box like an operator would
@@ -379,14 +431,17 @@ def _rollout(
             _wait_for_box(robot, box)
         else:
             t_end = time.monotonic() + params.trial_pause_s
-            while (left := t_end - time.monotonic()) > 0:
+            while (left := t_end - time.monotonic()) > 0 and not guard.gone():
                 report(f"trial {i}: place the box ({left:.0f} s)")
                 time.sleep(min(BEAT_S, left))
+        if guard.gone():
+            stopped = PAGE_GONE
+            break
         report(f"trial {i}: running")
         robot.begin_episode(Q_START)
         policy.reset(seed)
         u0 = robot.utime
-        arrays, stop = _run_trial(ctx, robot, policy, hz, params.trial_time_s)
+        arrays, stop = _run_trial(ctx, robot, policy, hz, params.trial_time_s, guard)
         held = arrays["chunk_held"]
         meta = {
             "format_version": FORMAT_VERSION, "index": i, "seed": seed,
@@ -409,8 +464,10 @@ def _rollout(
             robot.estop(DASHBOARD_ESTOP)
             robot.wait_hold(1.0)
             raise JobCancelled("rollout cancelled; committed trials are kept")
-        if stop.startswith("e-stop"):
+        if stop.startswith("e-stop") or stop == PAGE_GONE:
             stopped = stop
             break
+    if stopped == PAGE_GONE:
+        robot.wait_hold(1.0)
     report(f"{done} trials done: label them on the trial pages")
     return {"run_id": run_id, "trials": done, "stopped": stopped}

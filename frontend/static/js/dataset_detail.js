@@ -77,6 +77,25 @@ function joints(s, first) {
   }));
 }
 
+// Summaries written before the measured series existed hold only the commanded one.
+function hasMeasured(s) {
+  return Array.isArray(s.measured_pos_err_cm) && Array.isArray(s.measured_rot_err_deg);
+}
+
+// X_LR error traces: measured solid (the joints reached, with tracking error), commanded dashed
+// (what the pose lock sends, exact by construction); position on y (cm), orientation on y2
+// (deg). Short names keep the legend on one line above the plot.
+function errorTraces(s) {
+  const series = [["commanded", "cmd", "", "dash"]];
+  if (hasMeasured(s)) series.unshift(["measured", "measured", "measured_", "solid"]);
+  return series.flatMap(([name, short, prefix, dash]) => [
+    { x: s.t, y: s[`${prefix}pos_err_cm`], name: `${short} pos`, mode: "lines",
+      line: { color: "#d33b3b", width: 1.6, dash }, hovertemplate: `${name} %{y:.4f} cm<extra></extra>` },
+    { x: s.t, y: s[`${prefix}rot_err_deg`], name: `${short} rot`, mode: "lines", yaxis: "y2",
+      line: { color: "#e8812b", width: 1.6, dash }, hovertemplate: `${name} %{y:.4f}°<extra></extra>` },
+  ]);
+}
+
 class Visualizer {
   constructor() {
     this.slider = document.getElementById("scrubber");
@@ -172,14 +191,16 @@ class Visualizer {
         + "together under the pose lock, so there is no constraint error to show.");
     } else {
       present("plot-error");
-      drawn.push(Plotly.react("plot-error", [
-        { x: s.t, y: s.pos_err_cm, name: "position (cm)", mode: "lines", line: { color: "#d33b3b", width: 1.6 },
-          hovertemplate: "%{y:.4f} cm<extra></extra>" },
-        { x: s.t, y: s.rot_err_deg, name: "orientation (deg)", mode: "lines", yaxis: "y2",
-          line: { color: "#e8812b", width: 1.6, dash: "dot" }, hovertemplate: "%{y:.4f}°<extra></extra>" },
-      ], panelLayout(s, { title: { text: "position (cm)" }, rangemode: "tozero" }, {
+      drawn.push(Plotly.react("plot-error", errorTraces(s), panelLayout(s, { title: { text: "position (cm)" }, rangemode: "tozero" }, {
         yaxis2: { title: { text: "orientation (deg)" }, overlaying: "y", side: "right",
                   rangemode: "tozero", zeroline: false, showgrid: false, automargin: true } }), opts));
+      if (!hasMeasured(s)) {
+        const note = document.querySelector('.series-missing[data-for="plot-error"]');
+        note.textContent = `Episode ${index}'s summary was written before the measured error was `
+          + "added to it, so only the commanded error is shown (dashed); the pose lock keeps that "
+          + "one at 0. Episodes recorded from now on show the measured error too.";
+        note.hidden = false;
+      }
     }
     const K = Array.isArray(s.K) ? s.K.map((k) => (Number.isFinite(k) && k > 0 ? k : null)) : [];
     if (!K.some((k) => k !== null)) {

@@ -1,5 +1,6 @@
 // Datasets page: launch generate/perturb/import jobs, show their progress, reload when one
-// succeeds (a warning in its result survives the reload as the page notice); delete a dataset.
+// succeeds (a warning in its result survives the reload as the page notice); delete a dataset
+// (asked in the page, as on its detail page); say so when every dataset is archived.
 "use strict";
 
 const CARRIED_NOTICE = "clab-datasets-notice";
@@ -56,15 +57,36 @@ document.addEventListener("DOMContentLoaded", () => {
     });
   });
 
-  document.getElementById("datasets-table").addEventListener("click", async (ev) => {
-    if (!ev.target.classList.contains("ds-delete")) return;
-    const row = ev.target.closest("tr[data-dataset-id]");
-    const { datasetId, datasetName } = row.dataset;
-    if (!window.confirm(`Delete dataset ${datasetId} “${datasetName}” and its episodes?`)) return;
-    try {
-      await api("DELETE", `/api/datasets/${datasetId}?confirm=true`);
-      carry(`Dataset ${datasetId} “${datasetName}” deleted`, "info");
-      window.location.reload();
-    } catch (err) { showNotice(`Could not delete dataset ${datasetId}: ${err.message}`); }
-  });
+  // Each row's delete is the detail page's lifecycle box (lifecycle.js), archive buttons left
+  // out: the same in-page confirmation, refusal notice and "deleted" notice back on this list.
+  for (const tpl of document.querySelectorAll("#datasets-table template.ds-lifecycle")) {
+    const content = tpl.content.cloneNode(true);
+    for (const s of content.querySelectorAll("script")) s.remove();  // lifecycle.js is loaded
+    const box = content.querySelector(".lifecycle");
+    box.removeAttribute("id");
+    box.dataset.lifecycleList = window.location.pathname + window.location.search;
+    for (const el of box.querySelectorAll(".lc-archive, .lc-unarchive")) el.hidden = true;
+    for (const el of box.querySelectorAll(".archived-badge")) el.remove();  // the name cell has one
+    const del = box.querySelector(".lc-delete");
+    del.classList.add("ds-delete");
+    del.textContent = "delete";
+    tpl.replaceWith(box);
+    initLifecycle(box);
+  }
+
+  // Nothing listed because everything is archived: say so, with the way to see them.
+  const empty = document.getElementById("datasets-empty");
+  if (empty && document.getElementById("archived-toggle").dataset.shown !== "true") {
+    api("GET", "/api/datasets?archived=true").then((all) => {
+      const n = all.filter((d) => d.archived).length;
+      if (!n) return;
+      const cell = empty.cells[0];
+      cell.textContent = `${n === 1 ? "The only dataset is" : `All ${n} datasets are`} archived — `;
+      const link = document.createElement("a");
+      link.id = "empty-show-archived";
+      link.href = "?archived=true";
+      link.textContent = "show archived";
+      cell.append(link);
+    }).catch(() => {});
+  }
 });

@@ -1,6 +1,7 @@
 // Hardware page: start the worker's hardware_session job (hold, teleop or rollout), show the
 // connector's live state (devices, rates, watchdog, e-stop), the teleop view, links to the
-// session's log replay and its evaluation run, and the e-stop button (POST .../estop).
+// session's log replay and its evaluation run, and the e-stop button (POST .../estop). While
+// open, the page beats for its session; closing it ends the session (arms held).
 "use strict";
 
 document.addEventListener("DOMContentLoaded", () => {
@@ -88,5 +89,8 @@ document.addEventListener("DOMContentLoaded", () => {
     await refresh();
   });
 
+  // the page keeps its session alive (job.js); the worker holds the arms and ends a session
+  // whose page went away, so a closed dashboard never leaves the cell running unattended
+  keepSessionAlive(() => current);
   poll(refresh, { intervalMs: 500 });
 });
