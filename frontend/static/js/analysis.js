@@ -17,11 +17,20 @@ function jsUndefined(d, label) {
     + (d.reason ? ` — ${d.reason}.` : ".");
 }
 
+// A plot div that says in words why it has no plot takes the words' height, not the plot's
+// (its inline height is the plot's, which left blank blocks); a later plot gets it back.
+function fitHeight(id, empty) {
+  const node = document.getElementById(id);
+  if (node.dataset.plotHeight === undefined) node.dataset.plotHeight = node.style.height;
+  node.style.height = empty ? "auto" : node.dataset.plotHeight;
+}
+
 function drawAnalysis(a) {
   const empty = { pearson: {}, spearman: {}, bootstrap: {}, n_rollouts: 0 };
   const cp = (a.correlation || {}).pos_err || empty, cr = (a.correlation || {}).rot_err || empty;
   cp.pearson = cp.pearson || {}; cp.spearman = cp.spearman || {}; cr.pearson = cr.pearson || {}; cr.spearman = cr.spearman || {};
   const sc = a.scatter || {};
+  fitHeight("scatter-pos", !a.n_pairs || !(sc.K || []).length);
   if (!a.n_pairs || !(sc.K || []).length) {
     sayInstead("scatter-pos", `No error–curvature scatter: the run has no knot points predicted while both grippers held the box (${a.n_rollouts} rollouts).`);
   } else Plotly.newPlot("scatter-pos", [
@@ -38,6 +47,7 @@ function drawAnalysis(a) {
   const colors = { I: "#2e9e4f", II: "#e0b020", III: "#e8812b" };
   for (const [stat, el, label] of [["K_mean", "kde-mean", "mean"], ["K_max", "kde-max", "max"]]) {
     const d = (a.divergence || {})[stat] || {};
+    fitHeight(el, d.js === null || d.js === undefined || !d.curves);
     if (d.js === null || d.js === undefined || !d.curves) { sayInstead(el, jsUndefined(d, label)); continue; }
     const traces = ["I", "II", "III"].map((o) => ({ x: d.curves.x, y: d.curves[o], mode: "lines",
       name: `${o} (n=${d.group_sizes[o]})`, line: { color: colors[o] } }));
