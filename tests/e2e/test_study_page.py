@@ -60,4 +60,8 @@ def test_submit_a_study_from_the_form_and_watch_it_finish(system, browser_page):
     assert page.locator("#outcomes-table tbody tr").count() == 1
     assert page.locator("#table1 tbody tr").count() == 1
     assert "too few cells" in page.locator("#glm-status").text_content()
+    # a finished study offers neither cancel nor resume
+    assert page.locator("#study-cancel").is_disabled()
+    assert page.locator("#study-resume").is_disabled()
+    assert "nothing to resume" in page.locator("#study-resume").get_attribute("title")
     screenshot(page, "study_detail")

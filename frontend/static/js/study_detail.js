@@ -59,6 +59,14 @@ function showGrid(status) {
   const state = document.getElementById("study-state");
   state.textContent = status.state;
   state.className = `state ${status.state}`;
+  // nothing to cancel once the study has ended; nothing to resume once every job succeeded
+  const cancel = document.getElementById("study-cancel");
+  const resume = document.getElementById("study-resume");
+  cancel.disabled = STUDY_FINISHED.includes(status.state);
+  cancel.title = cancel.disabled ? `the study has ${status.state}` : "cancel every queued or running job";
+  resume.disabled = status.state === "succeeded";
+  resume.title = resume.disabled ? "every job succeeded: nothing to resume"
+    : "queue again what failed, was cancelled or blocked; finished work is reused";
   document.getElementById("job-counts").textContent =
     "jobs: " + Object.entries(status.jobs).map(([k, n]) => `${n} ${k}`).join(", ");
   for (const [node, st] of Object.entries(status.setup)) {
