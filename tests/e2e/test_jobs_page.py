@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 import pytest
 
 from tests.e2e.conftest import screenshot
@@ -28,6 +30,8 @@ def test_jobs_page_noop_and_selftest_run_to_done(system, browser_page):
     )
     page.wait_for_selector("#jobs-table tr[data-state='succeeded']", timeout=60_000)
     assert bar.get_attribute("aria-valuenow") == "100"
+    created = row.locator(".job-created").inner_text()  # ISO UTC, as the other pages write it
+    assert re.fullmatch(r"\d{4}-\d\d-\d\d \d\d:\d\d:\d\d UTC", created), created
 
     page.select_option("#job-kind", "selftest")
     page.click("#job-submit")

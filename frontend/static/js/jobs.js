@@ -49,7 +49,9 @@ function jobsTableRow(job, openIds) {
   const created = document.createElement("td");
   created.className = "job-created";
   const c = parseTime(job.created_at);
-  created.textContent = c ? c.toLocaleString() : "";
+  // ISO, in UTC, as every other page writes times (toLocaleString would follow the browser)
+  created.textContent = c ? `${c.toISOString().slice(0, 19).replace("T", " ")} UTC` : "";
+  created.title = c ? c.toLocaleString() : "";
   const duration = document.createElement("td");
   duration.className = "job-duration";
   duration.textContent = durationText(job);
