@@ -6,7 +6,7 @@ BASE    := $(VENV)/.installed-base
 STAMP   := $(VENV)/.installed
 PYTEST_ARGS ?=
 
-.PHONY: run test test-postgres test-slow test-all fuzz bench lint format migrate clean-venv lcmtypes
+.PHONY: run test test-postgres test-slow test-all fuzz fuzz-postgres bench lint format migrate clean-venv lcmtypes
 
 # What `make run` needs: the app, its workers and the hardware connector's LCM; neither Ray nor
 # PostgreSQL (optional extras, docs/SCALE.md).
@@ -51,6 +51,10 @@ test-all: $(STAMP)
 ## schema violation. FUZZ_SECONDS (default 300) bounds it; FUZZ_SEED replays a run.
 fuzz: $(STAMP)
 	$(BIN)/python -m tests.app.fuzz
+
+## The same fuzz with the app on a fresh database of a throwaway PostgreSQL server (tests/pg.py).
+fuzz-postgres: $(STAMP)
+	$(BIN)/python -m tests.pg run -- $(BIN)/python -m tests.app.fuzz
 
 ## Benchmarks: print figures and ratios against baselines measured in the same run.
 bench: $(STAMP)

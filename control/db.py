@@ -12,7 +12,9 @@ from sqlalchemy import Engine, create_engine, event
 from sqlalchemy.orm import Session, sessionmaker
 
 MIGRATIONS_DIR = Path(__file__).resolve().parent.parent / "migrations"
-ROW_ID_MAX = 2**63 - 1  # the DB's integer range: a larger id can never name a row
+# ids (and trial indices) are INTEGER columns: int4 on PostgreSQL, whose bound casts fail past
+# it (a 500, issue 16); SQLite's int8 is wider. A larger id can never name a row on either.
+ROW_ID_MAX = 2**31 - 1
 BUSY_TIMEOUT_S = 30.0
 
 

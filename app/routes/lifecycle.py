@@ -216,26 +216,36 @@ def set_archived(
 ARCHIVE = {"response_model": ArchiveState, "responses": responses(404)}
 
 
-ArchiveAction = Literal["archive", "unarchive"]
+# Explicit paths, one route each: a catch-all `/{id}/{action}` would also answer every other POST
+# under an item (`.../episodes`, `.../checkpoint`) with a 422 instead of its 405.
 
 
-@router.post("/datasets/{dataset_id}/{action}", **ARCHIVE)
-def archive_dataset(
-    dataset_id: DatasetId, action: ArchiveAction, session: SessionDep
-) -> ArchiveState:
-    """Archive (keep, but leave out of lists and forms) or unarchive a dataset."""
-    row = _dataset_or_404(session, dataset_id)
-    return set_archived(session, "datasets", row, action == "archive")
+@router.post("/datasets/{dataset_id}/archive", **ARCHIVE)
+def archive_dataset(dataset_id: DatasetId, session: SessionDep) -> ArchiveState:
+    """Keep the dataset, but leave it out of lists and forms."""
+    return set_archived(session, "datasets", _dataset_or_404(session, dataset_id), True)
 
 
-@router.post("/policies/{policy_id}/{action}", **ARCHIVE)
-def archive_policy(policy_id: PolicyId, action: ArchiveAction, session: SessionDep) -> ArchiveState:
-    """Archive or unarchive a policy."""
-    row = policy_or_404(session, policy_id)
-    return set_archived(session, "policies", row, action == "archive")
+@router.post("/datasets/{dataset_id}/unarchive", **ARCHIVE)
+def unarchive_dataset(dataset_id: DatasetId, session: SessionDep) -> ArchiveState:
+    return set_archived(session, "datasets", _dataset_or_404(session, dataset_id), False)
 
 
-@router.post("/evals/{run_id}/{action}", **ARCHIVE)
-def archive_run(run_id: RunId, action: ArchiveAction, session: SessionDep) -> ArchiveState:
-    """Archive or unarchive an evaluation run."""
-    return set_archived(session, "evals", run_or_404(session, run_id), action == "archive")
+@router.post("/policies/{policy_id}/archive", **ARCHIVE)
+def archive_policy(policy_id: PolicyId, session: SessionDep) -> ArchiveState:
+    return set_archived(session, "policies", policy_or_404(session, policy_id), True)
+
+
+@router.post("/policies/{policy_id}/unarchive", **ARCHIVE)
+def unarchive_policy(policy_id: PolicyId, session: SessionDep) -> ArchiveState:
+    return set_archived(session, "policies", policy_or_404(session, policy_id), False)
+
+
+@router.post("/evals/{run_id}/archive", **ARCHIVE)
+def archive_run(run_id: RunId, session: SessionDep) -> ArchiveState:
+    return set_archived(session, "evals", run_or_404(session, run_id), True)
+
+
+@router.post("/evals/{run_id}/unarchive", **ARCHIVE)
+def unarchive_run(run_id: RunId, session: SessionDep) -> ArchiveState:
+    return set_archived(session, "evals", run_or_404(session, run_id), False)

@@ -292,9 +292,8 @@ def test_the_openapi_document_declares_the_refusals(live_app):
     for path in ("/api/policies/{policy_id}", "/api/evals/{run_id}"):
         assert {"204", "404", "409", "422"} <= set(paths[path]["delete"]["responses"]), path
     for path in ("/api/datasets/{dataset_id}", "/api/policies/{policy_id}", "/api/evals/{run_id}"):
-        post = paths[f"{path}/{{action}}"]["post"]
-        assert "404" in post["responses"]
-        (action,) = [p for p in post["parameters"] if p["name"] == "action"]
-        assert action["schema"]["enum"] == ["archive", "unarchive"]
-    r = httpx.post(f"{live_app.url}/api/policies/1/frobnicate")
-    assert r.status_code == 422 and r.json()["detail"][0]["loc"] == ["path", "action"], r.text
+        for action in ("archive", "unarchive"):
+            assert "404" in paths[f"{path}/{action}"]["post"]["responses"]
+    # no catch-all: another POST under an item is still an undeclared method (405)
+    for path in ("/api/policies/1/checkpoint", "/api/datasets/1/episodes"):
+        assert httpx.post(f"{live_app.url}{path}").status_code == 405, path

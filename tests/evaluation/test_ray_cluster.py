@@ -70,6 +70,7 @@ def test_removing_a_node_mid_run_still_yields_every_trial_once(two_node_cluster,
     wait_until(lambda: removed[0] not in alive(), timeout=120, what="the node marked dead")
     assert len(alive()) == 2  # the head and one worker node
     assert not out.cancelled
+    assert out.restarts == 1  # the stalled trial was resubmitted to the other node, once
     assert sorted(seen) == list(range(n))  # every trial, exactly once
     (tmp_path / "local" / "trials").mkdir(parents=True)
     run_trials(policy_factory("hold"), range(n), seed, world, CFG, tmp_path / "local")

@@ -1,6 +1,7 @@
 """Evaluation trials on a local Ray cluster (`ray.init(num_cpus=2)`): the same trials as the
-local pool, every trial exactly once after a Ray worker process is killed, and cancel stops
-the tasks."""
+local pool, every trial exactly once after a Ray worker process is killed (and that
+resubmission counted in `restarts`, as the pool counts its restarts), and cancel stops the
+tasks."""
 
 from __future__ import annotations
 
@@ -98,6 +99,7 @@ def test_killed_ray_worker_process_still_yields_every_trial_once(local_ray, tmp_
     with pytest.raises(ProcessLookupError):
         os.kill(killed[0], 0)
     assert not out.cancelled
+    assert out.restarts == 1  # the killed trial was resubmitted once, the others never
     assert sorted(seen) == list(range(n))  # every trial, exactly once
     assert sorted(r.meta["index"] for r in out.results) == list(range(n))
     (tmp_path / "local" / "trials").mkdir(parents=True)
@@ -115,7 +117,7 @@ def test_cancel_stops_running_and_queued_tasks(local_ray, tmp_path):
     factory = functools.partial(StallPolicy, str(started))
     out = run_trials_ray(factory, range(n), seed, _world(), CFG, tmp_path,
                          should_cancel=lambda: len(list(started.iterdir())) >= 2)  # fmt: skip
-    assert out.cancelled and out.results == []
+    assert out.cancelled and out.results == [] and out.restarts == 0
     # a stalled trial would hold its CPU for 10 minutes: both are free again
     wait_until(lambda: ray.available_resources().get("CPU") == 2.0, timeout=60,
                what="the cancelled tasks to free their CPUs")  # fmt: skip

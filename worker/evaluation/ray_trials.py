@@ -9,11 +9,13 @@ shared filesystem, docs/SCALE.md), so results are identical to the local pool's 
 ran them. Each task returns the small `TrialResult`; the driver hands results to `on_result`
 in completion order, exactly like the pool, so progress and the run summary do not change.
 
-Failure handling: Ray re-runs a task whose worker process or node died (`max_retries` =
-`max_restarts`); a cancelled task is never retried. Ray does not tell the owner how many times
-it retried, so `RunOutcome.restarts` stays 0 here. Cancellation: `should_cancel()` is polled
-every `poll_s`; when it fires, every unfinished task is cancelled (`ray_cluster.cancel_and_wait`)
-and the run ends with the results it has.
+Failure handling: a trial whose worker process or node died is resubmitted by the driver, up
+to `max_restarts` times per trial, and `RunOutcome.restarts` counts those resubmissions (the
+pool's count of restarts; Ray's own `max_retries` is 0 because Ray does not tell the owner how
+often it retried). An exception raised by the trial itself and a cancelled task are never
+retried. Cancellation: `should_cancel()` is polled every `poll_s`; when it fires, every
+unfinished task is cancelled (`ray_cluster.cancel_and_wait`) and the run ends with the results
+it has.
 
 A Ray worker process keeps the policy and env of the run it last served (`_WORKERS`, keyed by
 a per-run token), so consecutive trials of one run on one process build them once, as a pool
@@ -87,37 +89,43 @@ def run_trials_ray(
         return RunOutcome([], False, 0)
     spec = ray.put((factory, world, cfg, str(out_dir)))
     token = uuid.uuid4().hex
-    task = _trial_task.options(max_retries=max_restarts, retry_exceptions=False)
+    task = _trial_task.options(max_retries=0, retry_exceptions=False)
     pending = {task.remote(token, spec, i, run_seed): i for i in todo}
+    tries = dict.fromkeys(todo, 0)  # resubmissions per trial
     results: list[TrialResult] = []
     try:
         while pending:
             done, _ = ray.wait(list(pending), num_returns=len(pending), timeout=poll_s)
             if should_cancel is not None and should_cancel():
                 cancel_and_wait(list(pending))
-                return RunOutcome(results, True, 0)
+                return RunOutcome(results, True, sum(tries.values()))
             for ref in done:
                 i = pending.pop(ref)
                 try:
                     r = ray.get(ref)
                 except (TaskCancelledError, TrialCancelled):
                     cancel_and_wait(list(pending))
-                    return RunOutcome(results, True, 0)
+                    return RunOutcome(results, True, sum(tries.values()))
                 except RayTaskError as exc:
                     cause = exc.as_instanceof_cause()
                     cause.add_note(f"in evaluation trial {i} (on Ray)")
                     raise cause from None
-                except ray.exceptions.RayError as exc:  # worker/node died past max_retries
-                    raise RuntimeError(
-                        f"evaluation trial {i} failed on Ray after {max_restarts} retries: {exc}"
-                    ) from exc
+                except ray.exceptions.RayError as exc:  # its worker process or node died
+                    if tries[i] >= max_restarts:
+                        raise RuntimeError(
+                            f"evaluation trial {i} failed on Ray after {tries[i]} "
+                            f"resubmissions: {exc}"
+                        ) from exc
+                    tries[i] += 1
+                    pending[task.remote(token, spec, i, run_seed)] = i
+                    continue
                 results.append(r)
                 if on_result is not None:
                     on_result(r)
     except BaseException:
         cancel_and_wait(list(pending))
         raise
-    return RunOutcome(results, False, 0)
+    return RunOutcome(results, False, sum(tries.values()))
 
 
 def ray_trial_runner(address: str) -> TrialRunner:
