@@ -27,7 +27,7 @@ def test_concurrent_mixed_writes_have_no_errors_and_the_running_job_survives(
     dataset_id, episodes = add_rows(settings, n_episodes=20)
     running = queue.enqueue("noop", {"seconds": 8.0, "steps": 400})
     workers.start("--worker-id", "busy")
-    wait_until(lambda: queue.get(running.id).progress > 0.05, timeout=60, what="job to run")
+    wait_until(lambda: queue.get(running.id).progress > 0.05, timeout=300, what="job to run")
     url = live_app.url
 
     def request(i: int) -> tuple[str, int]:

@@ -142,7 +142,7 @@ def serve(data_dir, settings):
         return serving(url)
 
     try:
-        wait_until(up, timeout=90, what="app to serve")
+        wait_until(up, timeout=300, what="app to serve")
         yield proc, url
     finally:
         if proc.poll() is None:

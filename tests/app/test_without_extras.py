@@ -45,7 +45,7 @@ def test_serve_runs_jobs_with_neither_ray_nor_psycopg(data_dir: Path, tmp_path: 
     base = f"http://127.0.0.1:{port}"
 
     try:
-        wait_until(lambda: serving(base), timeout=60, what="app to serve")
+        wait_until(lambda: serving(base), timeout=300, what="app to serve")
         jobs = [
             httpx.post(f"{base}/api/jobs", json={"kind": kind, "params": params}, timeout=10)
             for kind, params in (

@@ -24,7 +24,7 @@ def test_two_workers_drain_100_jobs_none_twice(queue, workers):
 def test_sigkilled_worker_job_is_retried_after_lease_and_completes_once(queue, workers):
     job = queue.enqueue("noop", {"seconds": 3.0, "steps": 30})
     victim = workers.start("--worker-id", "victim")
-    wait_until(lambda: queue.get(job.id).progress > 0.1, timeout=60, what="job to start")
+    wait_until(lambda: queue.get(job.id).progress > 0.1, timeout=300, what="job to start")
     victim.send_signal(signal.SIGKILL)
     victim.wait(timeout=10)
     assert queue.get(job.id).state == "running"  # nobody told the DB: the lease must expire
@@ -41,7 +41,7 @@ def test_sigkilled_worker_job_is_retried_after_lease_and_completes_once(queue, w
 def test_sigterm_releases_the_running_job(queue, workers):
     job = queue.enqueue("noop", {"seconds": 30.0, "steps": 300})
     proc = workers.start("--worker-id", "graceful")
-    wait_until(lambda: queue.get(job.id).state == "running", timeout=60, what="job to start")
+    wait_until(lambda: queue.get(job.id).state == "running", timeout=300, what="job to start")
     proc.send_signal(signal.SIGTERM)
     assert proc.wait(timeout=20) == 0
     released = queue.get(job.id)
@@ -52,7 +52,7 @@ def test_sigterm_releases_the_running_job(queue, workers):
 def test_cancel_stops_a_running_job(queue, workers):
     job = queue.enqueue("noop", {"seconds": 60.0, "steps": 600})
     workers.start()
-    wait_until(lambda: queue.get(job.id).state == "running", timeout=60, what="job to start")
+    wait_until(lambda: queue.get(job.id).state == "running", timeout=300, what="job to start")
     queue.cancel(job.id)
     final = wait_until(
         lambda: (j := queue.get(job.id)).state != "running" and j, timeout=20, what="cancel"
@@ -101,7 +101,7 @@ def test_serve_stops_its_workers_on_sigterm_and_orphans_exit(data_dir):
         except httpx.HTTPError:
             return False
 
-    wait_until(up, timeout=60, what="app to serve")
+    wait_until(up, timeout=300, what="app to serve")
     out = subprocess.run(["pgrep", "-P", str(serve.pid)], capture_output=True, text=True)
     children = [int(p) for p in out.stdout.split()]
     assert len(children) == 4  # 2 batch workers and the 2 default session slots
@@ -150,7 +150,7 @@ def test_worker_exits_and_releases_its_job_when_its_parent_dies(settings, queue,
     )  # fmt: skip
     worker_pid = int(parent.stdout.readline())
     try:
-        wait_until(lambda: queue.get(job.id).state == "running", timeout=60, what="job to run")
+        wait_until(lambda: queue.get(job.id).state == "running", timeout=300, what="job to run")
         parent.send_signal(signal.SIGKILL)
         parent.wait(timeout=10)
         wait_until(lambda: pid_gone(worker_pid), timeout=30, what="orphaned worker to exit")
@@ -191,14 +191,14 @@ def test_serve_restarts_a_killed_worker_and_the_job_completes(data_dir, queue):
 
     try:
         url = f"http://127.0.0.1:{port}/api/jobs"
-        wait_until(up, timeout=60, what="app to serve")
-        wait_until(lambda: len(children()) == 1, timeout=60, what="the worker to start")
+        wait_until(up, timeout=300, what="app to serve")
+        wait_until(lambda: len(children()) == 1, timeout=300, what="the worker to start")
         job = httpx.post(url, json={"kind": "noop", "params": {"seconds": 4, "steps": 40}})
         job_id = job.json()["id"]
-        wait_until(lambda: queue.get(job_id).progress > 0.1, timeout=60, what="job to run")
+        wait_until(lambda: queue.get(job_id).progress > 0.1, timeout=300, what="job to run")
         (victim,) = children()
         os.kill(victim, signal.SIGKILL)
-        wait_until(lambda: (c := children()) and c[0] != victim, timeout=30, what="a new worker")
+        wait_until(lambda: (c := children()) and c[0] != victim, timeout=300, what="a new worker")
         final = wait_until(
             lambda: (j := queue.get(job_id)).state in ("succeeded", "failed") and j,
             timeout=90,

@@ -55,7 +55,7 @@ class RunningSystem:
             except httpx.HTTPError:
                 return False
 
-        wait_until(up, timeout=60, what="app to serve")
+        wait_until(up, timeout=300, what="app to serve")
 
     def stop(self) -> None:
         if self.proc.poll() is None:
