@@ -147,7 +147,11 @@ def test_training_run_page_shows_what_a_researcher_expects(system, browser_page)
     page.goto(f"{url}/training/{long_id}")
     page.wait_for_selector("#run-cancel:not([hidden])", timeout=60_000)
     assert page.locator("#run-evaluate").is_hidden()
-    assert "running" in page.inner_text("#run-actions-note")
+    # the note arrives with the page's first summary fetch, which may follow the button
+    page.wait_for_function(
+        "() => document.getElementById('run-actions-note').textContent.includes('running')",
+        timeout=60_000,
+    )
     page.click("#run-cancel")
     page.wait_for_selector("#run-state:text('cancelled')", timeout=120_000)
     page.wait_for_function("() => !document.getElementById('run-cancel')", timeout=30_000)
