@@ -78,15 +78,31 @@ def session_scope(factory: sessionmaker[Session]) -> Iterator[Session]:
         session.close()
 
 
-def schema_present(url: str) -> bool:
-    """Whether the DB at `url` has been migrated (has the jobs table)."""
-    from sqlalchemy import inspect
+def schema_problem(url: str) -> str | None:
+    """Why the DB at `url` cannot serve this code (None when it is at the migrations' head).
+
+    A data dir created by an older checkout has the tables but lacks later columns; checking the
+    Alembic revision turns what would be a raw "no such column" deep inside a job into a message
+    naming the fix.
+    """
+    from alembic.runtime.migration import MigrationContext
+    from alembic.script import ScriptDirectory
 
     engine = make_engine(url)
     try:
-        return "jobs" in inspect(engine).get_table_names()
+        with engine.connect() as conn:
+            current = MigrationContext.configure(conn).get_current_heads()
     finally:
         engine.dispose()
+    head = ScriptDirectory.from_config(alembic_config(url)).get_heads()
+    if not current:
+        return "database not migrated: run `python -m app migrate`"
+    if set(current) != set(head):
+        return (
+            f"database at migration {', '.join(current)}, this code needs {', '.join(head)}: "
+            "run `python -m app migrate`"
+        )
+    return None
 
 
 def alembic_config(url: str):  # noqa: ANN201 - alembic type imported lazily

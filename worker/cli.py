@@ -6,7 +6,7 @@ import argparse
 import logging
 import sys
 
-from control.db import schema_present, upgrade_to_head
+from control.db import schema_problem, upgrade_to_head
 from control.settings import Settings
 from worker.cli_analysis import add_analysis_commands
 from worker.cli_drops import add_drops_command
@@ -21,10 +21,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     settings.ensure_dirs()
     if args.migrate:
         upgrade_to_head(settings.db_url)
-    elif not schema_present(settings.db_url):
-        raise ValueError(
-            f"no schema in {settings.db_url}: run `python -m app migrate` or pass --migrate"
-        )
+    elif problem := schema_problem(settings.db_url):
+        raise ValueError(f"{settings.db_url}: {problem}, or pass --migrate")
     worker = Worker(settings, worker_id=args.worker_id, parent_pid=args.parent_pid, pool=args.pool)
     worker.install_signal_handlers()
     n = worker.run_forever(max_jobs=args.max_jobs, exit_when_idle=args.exit_when_idle)

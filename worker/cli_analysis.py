@@ -13,7 +13,7 @@ import numpy as np
 from sqlalchemy import Engine, select
 from sqlalchemy.orm import Session
 
-from control.db import make_engine, make_session_factory, schema_present, session_scope
+from control.db import make_engine, make_session_factory, schema_problem, session_scope
 from control.models import EvalRun, Study
 from control.settings import Settings
 from control.vocab import ACTIONS, TELEOP_LOCK
@@ -50,9 +50,9 @@ def _cmd_curvature(args: argparse.Namespace) -> int:
 
 
 def migrated_engine(settings: Settings) -> Engine | None:
-    """The DB's engine, or None after telling the user to migrate (a fresh data dir)."""
-    if not schema_present(settings.db_url):
-        print("error: database not migrated: run `python -m app migrate`", file=sys.stderr)
+    """The DB's engine, or None after telling the user to migrate (a fresh or older data dir)."""
+    if problem := schema_problem(settings.db_url):
+        print(f"error: {problem}", file=sys.stderr)
         return None
     return make_engine(settings.db_url)
 

@@ -17,7 +17,7 @@ from typing import Any, Literal
 from pydantic import ValidationError
 from pydantic.fields import FieldInfo
 
-from control.db import make_engine, make_session_factory, schema_present
+from control.db import make_engine, make_session_factory, schema_problem
 from control.job_kinds import JOB_KINDS, JobParams
 from control.queue import InvalidReference, JobQueue, UnknownJobKind
 from control.settings import Settings
@@ -35,8 +35,8 @@ def submit(kind: str, params: dict[str, Any], inline: bool, wait: bool) -> int:
     """Queue (and optionally run or wait for) one job; returns a process exit code."""
     settings = Settings()
     settings.ensure_dirs()
-    if not schema_present(settings.db_url):
-        print("error: database not migrated: run `python -m app migrate`", file=sys.stderr)
+    if problem := schema_problem(settings.db_url):
+        print(f"error: {problem}", file=sys.stderr)
         return 2
     queue = _queue(settings)
     try:

@@ -6,11 +6,13 @@ import pytest
 from alembic import command
 from alembic.autogenerate import compare_metadata
 from alembic.migration import MigrationContext
+from alembic.script import ScriptDirectory
 from sqlalchemy import inspect
 
-from control.db import alembic_config, make_engine, upgrade_to_head
+from control.db import alembic_config, make_engine, schema_problem, upgrade_to_head
 from control.models import Base
 from control.settings import Settings
+from tests.conftest import worker_cli
 
 TABLES = {"jobs", "datasets", "episodes", "policies", "eval_runs", "eval_trials", "studies"}
 
@@ -97,3 +99,22 @@ def test_0002_backfills_worlds_from_the_old_grip_force_floats(data_dir):
     assert world(ds[3]) == WORLDS["tight-9N"]
     assert world(pol) == WORLDS["firm-16N"]
     assert world(run).grip_force_n == 25.0 and world(run).name == "tight-9N*"
+
+
+def test_worker_commands_refuse_a_database_behind_the_code(data_dir):
+    """A data dir made by an older checkout has the tables but not the later columns: the CLI
+    names the revision and the fix instead of failing deep inside a job on a missing column."""
+    url = Settings(data_dir=data_dir).db_url
+    cfg = alembic_config(url)
+    assert "not migrated" in schema_problem(url)
+    (head,) = ScriptDirectory.from_config(cfg).get_heads()
+    previous = ScriptDirectory.from_config(cfg).get_revision(head).down_revision
+    command.upgrade(cfg, previous)
+    problem = schema_problem(url)
+    assert f"at migration {previous}" in problem and f"needs {head}" in problem
+    out = worker_cli(data_dir, "train", "--dataset", "1")
+    assert out.returncode == 2
+    assert f"error: database at migration {previous}" in out.stderr
+    assert "python -m app migrate" in out.stderr and "Traceback" not in out.stderr
+    upgrade_to_head(url)
+    assert schema_problem(url) is None
