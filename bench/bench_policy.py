@@ -24,8 +24,8 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from control.policy_config import PolicyConfig, make_config  # noqa: E402
 from control.vocab import CAMERA_NAMES as CAMERAS  # noqa: E402
-from control.vocab import PolicyConfig, make_config
 from worker.policy.ema import EMA  # noqa: E402
 from worker.policy.nets import count_parameters  # noqa: E402
 from worker.policy.normalize import FieldStats, LinearNormalizer  # noqa: E402
