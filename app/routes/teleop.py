@@ -1,7 +1,8 @@
 """Teleop and replay sessions: worker jobs that serve a viser view; the pages embed it.
 
 While a session runs, its job's `live` column holds `{"url", "status"}` and, for teleop,
-`"clients"` (the worker writes it as soon as the server listens). A queued one says why it
+`"clients"` (the worker writes it as soon as the server listens); a replay adds `"step"` and
+`"t"`, the time on its slider, which the API shows as the session's `t`. A queued one says why it
 waits ("waiting for a session slot: 1 of 2 in use"). The app never imports viser or pybullet.
 
 The teleop and replay pages keep their session alive: `POST .../heartbeat` every few seconds
@@ -35,6 +36,10 @@ class SessionPublic(BaseModel):
     job: JobPublic
     url: str | None = Field(description="viser view, once the worker serves it")
     status: str = Field(description="the session's status line (with its viewer count)")
+    t: float | None = Field(
+        default=None, description="a running replay's current time (s) on its step slider, "
+        "published a few times a second; the replay page's plots put their cursor there",
+    )  # fmt: skip
 
 
 class ReplayCreate(StrictBody):
@@ -55,7 +60,8 @@ def session_public(job: Job, full: bool, waiting: str | None = None) -> SessionP
         status = f"{status} | clients {live['clients']}"
     if job.state == "queued" and waiting:
         status = waiting
-    return SessionPublic(job=job_public(job, full, waiting), url=url, status=status)
+    t = live.get("t") if job.state == "running" else None
+    return SessionPublic(job=job_public(job, full, waiting), url=url, status=status, t=t)
 
 
 def with_waiting(request: Request, queue: QueueDep, jobs: list[Job]) -> list[SessionPublic]:

@@ -337,7 +337,7 @@ def run_teleop_replay(ctx: JobContext, params: TeleopReplayParams) -> dict[str, 
             if watch.gone(clients):
                 stopper.stop(PAGE_GONE)
             status = f"replay {title} | step {replay.shown}"
-            ctx.set_live({"url": url, "status": status})
+            ctx.set_live({"url": url, "status": status, **replay.live()})  # step, t: the cursor
             ctx.progress(0.0, f"viser {url} | {status}")
 
         house = _housekeeping(ctx, stopper, beat)

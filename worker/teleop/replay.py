@@ -187,6 +187,11 @@ class EpisodeReplay:
         """The step on screen (-1 before the first show)."""
         return self._shown
 
+    def live(self) -> dict[str, int | float]:
+        """The step on screen and its time (s), on the episode summary's clock (step / policy
+        rate): what the job publishes so the replay page's plots put their cursor there."""
+        return {"step": self._shown, "t": round(max(self._shown, 0) / self.hz, 4)}
+
     def tick(self, dt: float) -> None:
         """Advance the clock while playing; follow the slider otherwise."""
         if self.play.value:

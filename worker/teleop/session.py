@@ -13,7 +13,9 @@ and its control arm) is written by `set_*` from any thread into a `LiveSource`. 
 tick (`step`, 100 Hz) is one tick of the episode loop (worker.episode): rate-limited references
 toward the intent, SEW IK per arm or the TransformLock when locked, the recorder when
 recording, and the simulation for one tick. An infeasible reference holds that arm (both arms
-when locked) at its last valid configuration and is reported in `status()`.
+when locked) at its last valid configuration and is reported in `status()`, which says what
+the latest tick's solve did: a new gizmo target for a held arm is solved at the elbow the arm
+holds (the elbow request it was held on is dropped), so a reachable one clears the hold.
 
 Everything that touches PyBullet runs on the loop thread: calls that need it (box reset,
 recording start/stop) are queued to the loop when one is running, else run inline (tests).
@@ -34,7 +36,7 @@ import numpy as np
 
 from control.vocab import ARM_NAMES, OBS_BOX_POSE
 from worker.data.episode import Episode
-from worker.episode.commander import Commander
+from worker.episode.commander import ARM_SLICE, ARMS, Commander
 from worker.episode.live import LiveSource, OperatorIntent, RateLimits
 from worker.episode.loop import EpisodeLoop
 from worker.episode.recorder import Recorder
@@ -42,6 +44,7 @@ from worker.episode.robot import Robot, SimRobot
 from worker.robot import fastse3
 from worker.robot.geometry import quat_xyzw_yaw
 from worker.robot.kinematics import fk_world
+from worker.robot.sew import psi as psi_of
 from worker.sim.env import BimanualBoxEnv
 from worker.sim.scene import BoxPose2D
 
@@ -139,6 +142,8 @@ class TeleopSession:
         self._enabled_until = -math.inf
         self.halted = ""
         self.holds = 0  # ticks not commanded because the dead-man enable had lapsed
+        self.elbow_resets = [0, 0]  # per arm: elbow requests dropped by a new target (the GUI
+        # moves the slider back to the held elbow when this changes)
         self.commander = Commander(robot.command[:14], self.dt)
         self.source = LiveSource(self.commander.q, self.dt,
                                  RateLimits(cfg.v_max, cfg.w_max, cfg.psi_rate))  # fmt: skip
@@ -178,10 +183,28 @@ class TeleopSession:
             self.halted = reason
 
     def set_target(self, arm: int, X_WG: np.ndarray) -> bool:
-        """Gripper target of `arm` (4x4 in W). Ignored (False) for the subordinate while locked."""
+        """Gripper target of `arm` (4x4 in W). Ignored (False) for the subordinate while locked.
+
+        A new target for a held arm (either arm while locked: a hold holds both) drops the
+        elbow request it was held on: the target is solved at the elbow the arm holds, so a
+        reachable target clears the hold instead of failing again on a stale psi."""
         T = fastse3.transform_arg(np.asarray(X_WG, dtype=float), "X_WG")
         self._touch()
-        return self.source.set_target(arm, T)
+        if not self.source.set_target(arm, T):
+            return False
+        held = self.source.held
+        for a in ARMS if self.commander.locked else (arm,):
+            if held[a] or (self.commander.locked and any(held)):
+                self._drop_elbow_request(a)
+        return True
+
+    def _drop_elbow_request(self, arm: int) -> None:
+        """Elbow intent of `arm` := its commanded elbow reference (what the slider then shows)."""
+        psi = self.source.elbow(arm)
+        stale = math.remainder(self.source.intent().psi[arm] - psi, 2 * math.pi) != 0.0
+        if stale and not math.isnan(psi):
+            self.source.set_psi(arm, psi)
+            self.elbow_resets[arm] += 1
 
     def set_psi(self, arm: int, psi: float) -> None:
         """Elbow (SEW) angle of `arm`, rad; works for both arms while locked."""
@@ -286,6 +309,10 @@ class TeleopSession:
     def elbow(self, arm: int) -> float:
         """Commanded psi of `arm` (rad)."""
         return self.source.elbow(arm)
+
+    def commanded_psi(self, arm: int) -> float:
+        """Elbow (SEW) angle of `arm` at the commanded configuration (rad; nan when straight)."""
+        return float(psi_of(self.q[ARM_SLICE[arm]]))
 
     def intent_pose(self, arm: int) -> np.ndarray:
         return fastse3.to_matrix(self.source.intent().T_WG[arm])

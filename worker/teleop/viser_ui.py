@@ -2,10 +2,13 @@
 
 Per arm: a transform gizmo for the gripper target (a sphere at its centre turns red while that
 arm is held), an elbow (SEW psi) slider and a gripper checkbox. Global: lock toggle with the
-control arm, status line (ok / held: reason), relative-transform error readout, box reset
-(distribution or typed pose), record start / stop & save (into a named teleop dataset) /
-discard, and the four camera images. While locked the subordinate's gizmo follows its
-commanded pose and its drag handles are disabled; its elbow slider still works.
+control arm, status line (ok / held: reason, from the latest solve), relative-transform error
+readout, the commanded elbow angles, box reset (distribution or typed pose), record start /
+stop & save (into a named teleop dataset) / discard, and the four camera images. While locked
+the subordinate's gizmo follows its commanded pose and its drag handles are disabled; its
+elbow slider still works (the elbow is the one free degree of freedom the lock leaves it). When
+a new target drops an elbow request that held its arm (`TeleopSession.set_target`), the
+slider moves back to the elbow the arm holds.
 
 On the real arms (a session with a dead-man, `SessionConfig.deadman_s`) there is no box reset
 (the box is placed by hand) and an "Enable" button that must be held: viser's client repeats a
@@ -50,6 +53,11 @@ def pose_of(wxyz, position) -> np.ndarray:  # noqa: ANN001
     return X
 
 
+def _deg(angle: float) -> float:
+    """rad -> deg in [-180, 180] (the elbow sliders' range)."""
+    return math.degrees(math.remainder(angle, 2 * math.pi))
+
+
 def parse_box_pose(text: str) -> BoxPose2D:
     """'x, y, theta_deg' -> BoxPose2D (m, m, rad)."""
     parts = [float(v) for v in text.replace(",", " ").split()]
@@ -92,6 +100,7 @@ class TeleopUI:
         with gui.add_folder("Status"):
             self.status = gui.add_markdown("**status:** starting")
             self.error = gui.add_markdown("relative transform error: —")
+            self.elbows = gui.add_markdown("elbow psi: —")
         with gui.add_folder("Lock"):
             self.control = gui.add_dropdown("Control arm", ARM_NAMES, initial_value=ARM_NAMES[LEFT])
             self.lock = gui.add_checkbox("Transform lock", False)
@@ -124,6 +133,7 @@ class TeleopUI:
                 for n in camera_names:
                     self.images[n] = gui.add_image(np.zeros((8, 8, 3), np.uint8), label=n)
         self._image_version: dict[str, int] = {}
+        self._elbow_resets = list(session.elbow_resets)
         self._subordinate: int | None = None
 
     # ------------------------------------------------------------------ callbacks
@@ -136,6 +146,8 @@ class TeleopUI:
 
     def _on_psi(self, arm: int):  # noqa: ANN202
         def cb(event) -> None:  # noqa: ANN001
+            if event.client_id is None:  # set by `refresh` (the session's elbow), not the user
+                return
             self.session.set_psi(arm, math.radians(float(event.target.value)))
 
         return cb
@@ -207,6 +219,15 @@ class TeleopUI:
                 for a, g in enumerate(self.gizmos):
                     X = s.intent_pose(a)
                     g.position, g.wxyz = tuple(X[:3, 3]), wxyz_of(X)
+        psis = (s.commanded_psi(a) for a in range(len(ARM_NAMES)))
+        self.elbows.content = "elbow psi (commanded): " + ", ".join(
+            f"{name} {_deg(v):.1f} deg" if math.isfinite(v) else f"{name} undefined (straight)"
+            for name, v in zip(ARM_NAMES, psis, strict=True)
+        )
+        for a, sl in enumerate(self.sliders):  # the session dropped an elbow request: show
+            if s.elbow_resets[a] != self._elbow_resets[a]:  # the elbow the arm holds
+                self._elbow_resets[a] = s.elbow_resets[a]
+                sl.value = _deg(s.intent().psi[a])
         self.follow()
         for a, m in enumerate(self.markers):
             m.color = FOLLOW_RGB if a == sub else (OK_RGB if st.arms[a] == "ok" else HELD_RGB)

@@ -1,100 +1,8 @@
 // Dataset page: edit labels, create subset views, and browse an episode as LeRobot's visualizer
-// does (camera frames on a scrubber synced to small-multiple plots: joints per arm, constraint
-// error, curvature); export the dataset (LeRobot v3 zip) or one episode's cameras (MP4).
+// does (camera frames on a scrubber synced to small-multiple plots, drawn by episode_plots.js:
+// joints per arm, constraint error, curvature); export the dataset (LeRobot v3 zip) or one
+// episode's cameras (MP4).
 "use strict";
-
-const PANELS = ["plot-arm-left", "plot-arm-right", "plot-error", "plot-curvature"];
-const ARMS = [["plot-arm-left", 0], ["plot-arm-right", 7]];  // first joint of each arm in q14
-const JOINT_COLORS = ["#2f6fdf", "#e8812b", "#2e9e4f", "#d33b3b", "#6b4bd6", "#8c564b", "#17becf"];
-const CURSOR_COLOR = "#1d2330";
-
-// Purging drops a plot's event handlers too, so they are bound again when it is redrawn.
-function unplot(id) {
-  const div = document.getElementById(id);
-  if (div.data) Plotly.purge(div);
-  delete div.dataset.synced;
-}
-
-// A panel's series is absent: say why in words where its plot would be.
-function missing(id, text) {
-  unplot(id);
-  document.getElementById(id).hidden = true;
-  const p = document.querySelector(`.series-missing[data-for="${id}"]`);
-  p.textContent = text;
-  p.hidden = false;
-}
-
-function present(id) {
-  document.getElementById(id).hidden = false;
-  document.querySelector(`.series-missing[data-for="${id}"]`).hidden = true;
-}
-
-// Transports as shaded bands, and the time cursor last (its index is shapes.length - 1).
-function panelShapes(s, t0) {
-  const bands = (s.lock_intervals || []).map(([a, b]) => ({
-    type: "rect", xref: "x", yref: "paper", x0: s.t[a] ?? a, x1: s.t[Math.min(b, s.t.length - 1)] ?? b,
-    y0: 0, y1: 1, fillcolor: "#2f6fdf", opacity: 0.08, line: { width: 0 }, layer: "below" }));
-  return [...bands, { type: "line", name: "cursor", xref: "x", yref: "paper", x0: t0, x1: t0,
-    y0: 0, y1: 1, line: { color: CURSOR_COLOR, width: 1.5 } }];
-}
-
-// Legends sit above the plot area in the top margin, so they never cover an axis title.
-function panelLayout(s, yaxis, extra = {}) {
-  return {
-    margin: { t: 30, r: extra.yaxis2 ? 64 : 16, l: 64, b: 40 },
-    xaxis: { title: { text: "time (s)", standoff: 4 }, range: [s.t[0], s.t[s.t.length - 1]], zeroline: false },
-    yaxis: { automargin: true, zeroline: false, ...yaxis },
-    legend: { orientation: "h", x: 0, xanchor: "left", y: 1.0, yanchor: "bottom", font: { size: 11 } },
-    hovermode: "x", shapes: panelShapes(s, s.t[0]), ...extra,
-  };
-}
-
-// Log-axis ticks chosen here, so labels never collide on a short panel: 1-2-5 steps inside a
-// decade or two, else one power of ten every few decades; at most ~5 labels.
-function logTicks(values) {
-  const pos = values.filter((v) => Number.isFinite(v) && v > 0);
-  const lo = Math.log10(Math.min(...pos)), hi = Math.log10(Math.max(...pos));
-  const decades = [];
-  for (let e = Math.floor(lo); e <= Math.ceil(hi); e++) decades.push(e);
-  const within = (vs) => vs.filter((v) => Math.log10(v) >= lo - 1e-9 && Math.log10(v) <= hi + 1e-9);
-  let ticks = decades.flatMap((e) => [1, 2, 5].map((m) => m * 10 ** e));
-  if (within(ticks).length < 3) ticks = decades.flatMap((e) => [1, 1.5, 2, 3, 5, 7].map((m) => m * 10 ** e));
-  if (hi - lo > 1.5) {
-    const step = Math.max(1, Math.ceil((hi - lo) / 4));
-    ticks = decades.filter((e) => e % step === 0).map((e) => 10 ** e);
-  }
-  ticks = within(ticks);
-  if (ticks.length < 2) ticks = [10 ** lo, 10 ** hi];
-  const label = (v) => (v >= 0.01 && v < 1e4 ? String(Number(v.toPrecision(2)))
-    : v.toExponential(0).replace("e+", "e"));
-  return { type: "log", tickvals: ticks, ticktext: ticks.map(label), tickfont: { size: 10 } };
-}
-
-function joints(s, first) {
-  return Array.from({ length: 7 }, (_, j) => ({
-    x: s.t, y: s.joints.map((q) => q[first + j]), name: `q${j + 1}`, mode: "lines",
-    line: { width: 1.2, color: JOINT_COLORS[j] }, hovertemplate: `q${j + 1} %{y:.3f} rad<extra></extra>`,
-  }));
-}
-
-// Summaries written before the measured series existed hold only the commanded one.
-function hasMeasured(s) {
-  return Array.isArray(s.measured_pos_err_cm) && Array.isArray(s.measured_rot_err_deg);
-}
-
-// X_LR error traces: measured solid (the joints reached, with tracking error), commanded dashed
-// (what the pose lock sends, exact by construction); position on y (cm), orientation on y2
-// (deg). Short names keep the legend on one line above the plot.
-function errorTraces(s) {
-  const series = [["commanded", "cmd", "", "dash"]];
-  if (hasMeasured(s)) series.unshift(["measured", "measured", "measured_", "solid"]);
-  return series.flatMap(([name, short, prefix, dash]) => [
-    { x: s.t, y: s[`${prefix}pos_err_cm`], name: `${short} pos`, mode: "lines",
-      line: { color: "#d33b3b", width: 1.6, dash }, hovertemplate: `${name} %{y:.4f} cm<extra></extra>` },
-    { x: s.t, y: s[`${prefix}rot_err_deg`], name: `${short} rot`, mode: "lines", yaxis: "y2",
-      line: { color: "#e8812b", width: 1.6, dash }, hovertemplate: `${name} %{y:.4f}°<extra></extra>` },
-  ]);
-}
 
 class Visualizer {
   constructor() {
@@ -160,80 +68,13 @@ class Visualizer {
     }
   }
 
-  // Draws every panel (or says why it cannot); returns Plotly's promises.
-  plot(s, err, index) {
-    const drawn = [];
-    this.t = s && Array.isArray(s.t) ? s.t : [];
-    if (!this.t.length) {
-      const why = !(err instanceof Error) ? "its summary holds no samples"
-        : err.status === 404 ? "no plot summary was written for it (the worker writes one when it records an episode)"
-        : err.message;
-      PANELS.forEach(unplot);
-      document.getElementById("episode-plot").hidden = true;
-      const note = document.getElementById("no-plots");
-      note.textContent = `No plots for episode ${index}: ${why}.`;
-      note.hidden = false;
-      return drawn;
-    }
-    document.getElementById("episode-plot").hidden = false;
-    document.getElementById("no-plots").hidden = true;
-    const opts = { responsive: true, displaylogo: false };
-    for (const [id, first] of ARMS) {
-      if (!Array.isArray(s.joints) || !s.joints.length || s.joints[0].length < first + 7) {
-        missing(id, `Episode ${index} has no joint angles for this arm in its summary.`);
-        continue;
-      }
-      present(id);
-      drawn.push(Plotly.react(id, joints(s, first), panelLayout(s, { title: { text: "angle (rad)" } }), opts));
-    }
-    if (!(s.lock_intervals || []).length || !Array.isArray(s.pos_err_cm)) {
-      missing("plot-error", `No transport in episode ${index}: the two grippers never held the box `
-        + "together under the pose lock, so there is no constraint error to show.");
-    } else {
-      present("plot-error");
-      drawn.push(Plotly.react("plot-error", errorTraces(s), panelLayout(s, { title: { text: "position (cm)" }, rangemode: "tozero" }, {
-        yaxis2: { title: { text: "orientation (deg)" }, overlaying: "y", side: "right",
-                  rangemode: "tozero", zeroline: false, showgrid: false, automargin: true } }), opts));
-      if (!hasMeasured(s)) {
-        const note = document.querySelector('.series-missing[data-for="plot-error"]');
-        note.textContent = `Episode ${index}'s summary was written before the measured error was `
-          + "added to it, so only the commanded error is shown (dashed); the pose lock keeps that "
-          + "one at 0. Episodes recorded from now on show the measured error too.";
-        note.hidden = false;
-      }
-    }
-    const K = Array.isArray(s.K) ? s.K.map((k) => (Number.isFinite(k) && k > 0 ? k : null)) : [];
-    if (!K.some((k) => k !== null)) {
-      missing("plot-curvature", `Episode ${index} has no curvature in its summary (K is computed `
-        + "by the worker when it records an episode; this one has none or only singular samples).");
-    } else {
-      present("plot-curvature");
-      drawn.push(Plotly.react("plot-curvature", [{ x: s.t, y: K, name: "K", mode: "lines", connectgaps: false,
-        line: { color: "#6b4bd6", width: 1.4 }, hovertemplate: "K %{y:.3g}<extra></extra>", showlegend: false }],
-        panelLayout(s, { title: { text: "K (rad⁻⁴)" }, ...logTicks(K) }), opts));
-    }
-    Promise.all(drawn).then(() => this.syncPlots());
-    return drawn;
-  }
-
+  // Draws every panel (episode_plots.js) or says why it cannot; returns Plotly's promises.
   // Clicking a plot seeks there; zooming one plot's time axis zooms all of them.
-  syncPlots() {
-    for (const id of PANELS) {
-      const div = document.getElementById(id);
-      if (div.hidden || div.dataset.synced) continue;
-      div.dataset.synced = "1";
-      div.on("plotly_click", (ev) => { if (ev.points.length) this.seek(ev.points[0].pointIndex); });
-      div.on("plotly_relayout", (ev) => {
-        if (this.syncing) return;
-        const range = ev["xaxis.range[0]"] !== undefined ? [ev["xaxis.range[0]"], ev["xaxis.range[1]"]]
-          : ev["xaxis.range"] ? ev["xaxis.range"]
-          : ev["xaxis.autorange"] ? [this.t[0], this.t[this.t.length - 1]] : null;
-        if (!range) return;
-        this.syncing = true;
-        Promise.all(PANELS.filter((o) => o !== id && !document.getElementById(o).hidden)
-          .map((o) => Plotly.relayout(o, { "xaxis.range": range }))).finally(() => { this.syncing = false; });
-      });
-    }
+  plot(s, err, index) {
+    this.t = s && Array.isArray(s.t) ? s.t : [];
+    const drawn = drawEpisodePlots(s, err, index);
+    Promise.all(drawn).then(() => syncEpisodePlots(() => this.t, (k) => this.seek(k)));
+    return drawn;
   }
 
   seek(k) {
@@ -250,16 +91,7 @@ class Visualizer {
     }
     document.getElementById("scrub-time").textContent = this.t.length
       ? `t = ${t.toFixed(2)} s · frame ${this.k} / ${n - 1}` : `frame ${this.k} / ${n - 1}`;
-    this.moveCursors(t);
-  }
-
-  moveCursors(t) {
-    for (const id of PANELS) {
-      const div = document.getElementById(id);
-      if (div.hidden || !div.layout || !div.layout.shapes) continue;
-      const i = div.layout.shapes.length - 1;
-      Plotly.relayout(div, { [`shapes[${i}].x0`]: t, [`shapes[${i}].x1`]: t });
-    }
+    moveEpisodeCursors(t);
   }
 
   play() {

@@ -50,6 +50,9 @@ document.addEventListener("DOMContentLoaded", async () => {
     if (!runs.length) { showNotice("No such runs"); return; }
     runs.sort((a, b) => a.id - b.id);
     showRunPlots(runs, "success-bars", "#compare-table tbody");
+    // Plotly lays horizontal bar categories out bottom-up: reversed, the first run's bar is
+    // on top, in the table's row order.
+    await Plotly.relayout("success-bars", { "yaxis.autorange": "reversed" });
     for (const r of runs) {
       const cell = document.querySelector(`#curv-table tr[data-run-id="${r.id}"] .run-label`);
       if (cell) cell.textContent = runLabel(r);

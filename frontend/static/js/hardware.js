@@ -55,7 +55,14 @@ document.addEventListener("DOMContentLoaded", () => {
     estopBtn.disabled = !s;
     showDevices(live);
   }
-  const refresh = async () => show(await api("GET", "/api/hardware/sessions"));
+
+  const notice = sessionNotice((s) => (s.live || {}).status,
+    (id) => api("GET", `/api/hardware/sessions/${id}`));
+  const refresh = async () => {
+    const sessions = await api("GET", "/api/hardware/sessions");
+    show(sessions);
+    await notice.follow(sessions);
+  };
 
   document.getElementById("hw-form").addEventListener("submit", async (ev) => {
     ev.preventDefault();
@@ -77,7 +84,7 @@ document.addEventListener("DOMContentLoaded", () => {
       });
     }
     const job = await launchJob("hardware_session", params);
-    if (job) await refresh();
+    if (job) { notice.start(job.id); await refresh(); }
   });
 
   estopBtn.addEventListener("click", async () => {

@@ -98,6 +98,31 @@ async function launchJob(kind, params) {
   }
 }
 
+// The notice about the session a page started follows its job (queued and why, running with its
+// status line, ended or failed) instead of keeping launchJob's "queued" line after it starts.
+// `statusOf(session)` is the page's status line; `fetchOne(id)` gets a session that has left
+// the page's list (an ended one).
+function sessionNotice(statusOf, fetchOne) {
+  let launched = null;
+  let said = "";
+  return {
+    start(id) { launched = id; said = ""; },
+    async follow(sessions) {
+      if (launched === null) return;
+      const s = sessions.find((x) => x.job.id === launched) || await fetchOne(launched);
+      const job = s.job;
+      const stopped = (job.result || {}).stopped;
+      const text = job.state === "queued" ? `Session #${job.id} queued: ${statusOf(s) || "waiting for a worker"}`
+        : job.state === "running" ? `Session #${job.id} running: ${statusOf(s) || "starting"}`
+        : job.state === "failed" ? `Session #${job.id} failed: ${lastErrorLine(job)}`
+        : `Session #${job.id} ended (${job.state}${stopped ? `: ${stopped}` : ""})`;
+      if (text !== said) showNotice(text, job.state === "failed" ? undefined : "info");
+      said = text;
+      if (jobFinished(job)) launched = null;
+    },
+  };
+}
+
 // Keep the teleop/replay session `id()` names alive while this page is open: a heartbeat
 // every `intervalMs` and, when the page goes away, a beacon that says so; the worker ends a
 // session whose page is gone (app/routes/teleop.py). `id()` may return null (no session).

@@ -1,13 +1,37 @@
 // Replay page: open (or reuse) the worker's replay job of this episode, trial or hardware
 // session log, follow it, embed its viser view, close it (the job also ends once this page is
 // gone: heartbeats while open, a beacon on pagehide). On a hardware trial: the hand label form
-// (POST /api/evals/{run}/trials/{i}/label).
+// (POST /api/evals/{run}/trials/{i}/label). On an episode: its recorded series under the view,
+// the time cursor following the replay's current time.
 "use strict";
+
+// The episode's summary plotted as the dataset page plots it (episode_plots.js); returns
+// moveTo(t), which puts every plot's time cursor at t (s), also when called before they are drawn.
+function episodeSeries(episodeId, index) {
+  let times = [];
+  let at = null;
+  let drawn = false;
+  api("GET", `/api/episodes/${episodeId}/summary.json`).catch((err) => err).then(async (s) => {
+    const ok = !(s instanceof Error);
+    times = ok && Array.isArray(s.t) ? s.t : [];
+    await Promise.all(drawEpisodePlots(ok ? s : null, s, index));
+    syncEpisodePlots(() => times);
+    drawn = true;
+    if (at !== null) moveEpisodeCursors(at);
+  });
+  return (t) => {
+    if (typeof t !== "number" || t === at) return;
+    at = t;
+    if (drawn) moveEpisodeCursors(t);
+  };
+}
 
 document.addEventListener("DOMContentLoaded", async () => {
   const frame = document.getElementById("replay-frame");
   const stopBtn = document.getElementById("replay-stop");
-  const { episodeId, trialId, sessionJobId, runId, trialIndex } = pageData();
+  const { episodeId, episodeIndex, trialId, sessionJobId, runId, trialIndex } = pageData();
+  const plotted = episodeId && document.getElementById("episode-plot");
+  const moveCursor = plotted ? episodeSeries(episodeId, episodeIndex) : () => {};
   const target = episodeId ? { episode_id: Number(episodeId) }
     : trialId ? { trial_id: Number(trialId) } : { session_job_id: Number(sessionJobId) };
 
@@ -33,7 +57,8 @@ document.addEventListener("DOMContentLoaded", async () => {
     document.getElementById("replay-status").textContent = s.status || s.job.state;
     stopBtn.disabled = jobFinished(s.job);
     if (s.url) embedViser(frame, s.url);
-    else if (s.job.state !== "queued") frame.hidden = true;
+    else if (s.job.state !== "queued") unembedViser(frame);
+    moveCursor(s.t);
   }
 
   let opened;
@@ -42,7 +67,8 @@ document.addEventListener("DOMContentLoaded", async () => {
   const jobId = opened.job.id;
   const alive = keepSessionAlive(() => jobId);
   const session = () => api("GET", `/api/teleop/sessions/${jobId}`);
-  poll(session, {
+  poll(session, {  // a few times a second where the plots' cursor follows the replay's time
+    intervalMs: plotted ? 250 : 1000,
     onValue: show,
     done: (s) => { const over = jobFinished(s.job); if (over) alive.stop(); return over; },
   });

@@ -19,7 +19,12 @@ document.addEventListener("DOMContentLoaded", () => {
     if (s && s.url) embedViser(frame, s.url);
     if (!s) unembedViser(frame);
   }
-  const refresh = async () => show(await api("GET", "/api/teleop/sessions"));
+  const notice = sessionNotice((s) => s.status, (id) => api("GET", `/api/teleop/sessions/${id}`));
+  const refresh = async () => {
+    const sessions = await api("GET", "/api/teleop/sessions");
+    show(sessions);
+    await notice.follow(sessions);
+  };
   keepSessionAlive(() => current);
 
   document.getElementById("teleop-form").addEventListener("submit", async (ev) => {
@@ -29,7 +34,7 @@ document.addEventListener("DOMContentLoaded", () => {
       idle_timeout_s: numberField("tel-idle"), dataset_name: field("tel-dataset"),
       world: field("tel-world"), grip_force_n: optionalNumber("tel-grip"),
     });
-    if (job) await refresh();
+    if (job) { notice.start(job.id); await refresh(); }
   });
 
   stopBtn.addEventListener("click", async () => {

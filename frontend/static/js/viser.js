@@ -1,4 +1,6 @@
-// Embedding a worker's viser view (teleop and replay pages).
+// Embedding a worker's viser view (teleop, replay and hardware pages). A page may put a link
+// <a id="FRAME-ID-link"> beside the iframe: it opens the same view in its own tab, and is shown
+// exactly while the view is embedded.
 "use strict";
 
 function viserSrc(url) {
@@ -8,6 +10,10 @@ function viserSrc(url) {
   return u.toString();
 }
 
+function viserLink(frame) {
+  return document.getElementById(`${frame.id}-link`);
+}
+
 function embedViser(frame, url) {
   const src = viserSrc(url);
   if (frame.dataset.src !== src) {
@@ -15,10 +21,22 @@ function embedViser(frame, url) {
     frame.src = src;
   }
   frame.hidden = false;
+  const link = viserLink(frame);
+  if (link) {
+    link.href = src;
+    link.target = "_blank";
+    link.rel = "noopener";
+    link.hidden = false;
+  }
 }
 
 function unembedViser(frame) {
   frame.hidden = true;
   frame.removeAttribute("src");
   frame.dataset.src = "";
+  const link = viserLink(frame);
+  if (link) {
+    link.hidden = true;
+    link.removeAttribute("href");
+  }
 }
