@@ -9,9 +9,17 @@ Every Ray process, the head and the workers alike, must see the data dir at the 
 
 from __future__ import annotations
 
+import logging
+import time
+
 import ray
 
 LOCAL = "local"
+CLIENT_PREFIX = "ray://"
+CLIENT_ATTEMPTS = 3  # the head starts one server process per client; a start can fail
+CLIENT_RETRY_S = 2.0
+
+log = logging.getLogger(__name__)
 
 
 def connect(address: str) -> None:
@@ -23,8 +31,30 @@ def connect(address: str) -> None:
     kwargs = {"include_dashboard": False, "log_to_driver": False}
     if address == LOCAL:
         ray.init(**kwargs)
+    elif address.startswith(CLIENT_PREFIX):
+        _connect_client(address, kwargs)
     else:
         ray.init(address=address, **kwargs)
+
+
+def _connect_client(address: str, kwargs: dict) -> None:
+    """Ray Client: the head's proxy starts a server process for each client, and that start
+    fails now and then on a loaded head (the process dies at once, "Starting Ray client
+    server failed"; 1 of 4 connections on this 2-core machine under load). The proxy frees
+    the failed server, so a new connection gets a fresh one: retry a few times."""
+    for attempt in range(1, CLIENT_ATTEMPTS + 1):
+        try:
+            ray.init(address=address, **kwargs)
+            return
+        except ConnectionAbortedError as err:
+            ray.shutdown()  # drop the half-made client context before the next try
+            if attempt == CLIENT_ATTEMPTS:
+                raise ConnectionAbortedError(
+                    f"{address}: the Ray client server failed to start {attempt} times; "
+                    f"see ray_client_server_*.err in the head's session logs ({err})"
+                ) from err
+            log.warning("%s: client server start failed (attempt %d), retrying", address, attempt)
+            time.sleep(CLIENT_RETRY_S)
 
 
 def cluster_gpus() -> float:
