@@ -8,7 +8,10 @@ simulated time (10 chunks) so every trial does the same work. Also: the scripted
 (plans the demonstrator's episode in a private env, then replays it), 1 process.
 Baseline in the same run: physics alone for one chunk (8 knots x 24 physics steps) vs one
 inference call, measured back to back in this process.
-Run: .venv/bin/python bench/bench_eval.py   (about 1-2 minutes on 2 cores)
+Each row also splits the trials' wall time: inference, observation (env.observe: renders the
+cameras of an image policy) and stepping (physics + IK + commanding). A `cpu-image`-preset
+checkpoint (4 cameras rendered at 96 px, random weights) runs N_IMAGE trials, 1 process.
+Run: .venv/bin/python bench/bench_eval.py   (about 2 minutes on 2 cores)
 """
 
 from __future__ import annotations
@@ -37,9 +40,12 @@ from worker.sim.scene import Q_HOME  # noqa: E402
 TIME_LIMIT = 8.0
 N_TRIALS = 6
 N_SCRIPTED = 2
+N_IMAGE = 2
+IMAGE_HW = (96, 96)  # the lead's datasets store 96-px frames
 
 
-def random_checkpoint(root: Path) -> Path:
+def random_checkpoint(root: Path, preset: str = "cpu") -> Path:
+    """A random-weight checkpoint of `preset` (state keys it observes; cameras at IMAGE_HW)."""
     torch.manual_seed(0)
     rng = np.random.default_rng(0)
     q = np.asarray(Q_HOME * 2) + rng.uniform(-0.2, 0.2, size=(256, 14))
@@ -48,9 +54,15 @@ def random_checkpoint(root: Path) -> Path:
     norm = LinearNormalizer.fit(
         {"actions": np.hstack([q, grip]), "joints": q, "prev_grip": grip, "box_pose": box}
     )
-    spec = ObsActionSpec((("joints", 14), ("prev_grip", 2), ("box_pose", 7)), ())
-    policy = DiffusionPolicy(make_config("cpu"), spec, norm)
-    return save_checkpoint(root / "ckpt", policy=policy, ema_model=None, optimizer=None, step=0)
+    cfg = make_config(preset)
+    dims = {"joints": 14, "prev_grip": 2, "box_pose": 7}
+    spec = ObsActionSpec(
+        tuple((k, dims[k]) for k in cfg.obs.lowdim_keys),
+        tuple((c, IMAGE_HW) for c in cfg.obs.cameras),
+    )
+    policy = DiffusionPolicy(cfg, spec, norm)
+    out = root / f"ckpt-{preset}"
+    return save_checkpoint(out, policy=policy, ema_model=None, optimizer=None, step=0)
 
 
 def per_chunk_baseline(ckpt: Path, n: int = 10) -> tuple[float, float]:
@@ -86,6 +98,10 @@ def run(label: str, factory, n: int, processes: int, out: Path, cfg: RolloutConf
         f"({1e3 * t['infer_per_chunk_s']:.1f} ms/chunk)  {s.artifacts['bytes_per_trial'] / 1e3:.1f}"
         " kB/trial"
     )
+    print(
+        f"{'':<28} trial wall time: inference {t['infer_share']:.2f}, observe "
+        f"{t['observe_share']:.2f}, step (physics + IK + commands) {t['step_share']:.2f}"
+    )
     return t
 
 
@@ -106,6 +122,8 @@ def main() -> None:
               "without pool start-up (spawn + imports); cores shared with other work")  # fmt: skip
         run("scripted baseline (full)", policy_factory("scripted"), N_SCRIPTED, 1, root / "s1",
             RolloutConfig())  # fmt: skip
+        img = policy_factory("checkpoint", path=str(random_checkpoint(root, "cpu-image")))
+        run("cpu-image checkpoint", img, N_IMAGE, 1, root / "i1", cfg)
 
 
 if __name__ == "__main__":

@@ -5,9 +5,11 @@ figures swing by 5-15x; compare the ratios within one run.
 
     .venv/bin/python bench/bench_policy.py [--threads N] [--full]
 
-State mode uses the `cpu` preset; image mode the `paper` preset (4 cameras at 96x96, ResNet-18
-GN per camera, U-Net 512/1024/2048). To stay within ~2 minutes, image training runs one step at
-batch 8 (64 and 256 with --full), and image DDPM-100 is reported as the measured observation
+State mode uses the `cpu` preset; image mode the `cpu-image` preset (4 cameras at 96x96 area-
+downsampled in the encoder, a shared 4-layer conv-GN trunk, the `cpu` U-Net: the CPU image
+policy, measured beside `cpu` at batch 64) and the `paper` preset (ResNet-18 GN per camera,
+U-Net 512/1024/2048). To stay within ~2-3 minutes, `paper` training runs one step at batch 8
+(64 and 256 with --full), and image DDPM-100 is reported as the measured observation
 encoding + 100 x the measured denoiser step (measured end to end with --full). A policy must
 produce a chunk well inside its 0.8 s action horizon (8 actions at 10 Hz) to run in real time.
 """
@@ -132,21 +134,12 @@ def main() -> None:
         "cpu", {"unet.down_dims": [128, 256, 512], "unet.step_embed_dim": 256}
     )  # the reference width the issue quotes (~17 M, 0.27 s per batch-64 step)
     cpu = make_config("cpu")
-    cpu_image = make_config(
-        "cpu",
-        {
-            "obs": {
-                "mode": "image",
-                "lowdim_keys": ["joints", "prev_grip"],
-                "cameras": list(CAMERAS),
-            }
-        },
-    )  # the cpu U-Net behind the 4-camera encoders: where image mode fits a CPU
+    cpu_image = make_config("cpu-image")  # the cpu U-Net behind a small 4-camera encoder
     paper = make_config("paper")
     configs = {
         "reference 128/256/512 (state)": ref,
         "cpu preset (state)": cpu,
-        "cpu U-Net, 4 cameras (image)": cpu_image,
+        "cpu-image preset (image)": cpu_image,
         "paper preset (image)": paper,
     }
 
@@ -164,7 +157,7 @@ def main() -> None:
         ("reference 128/256/512 (state)", ref, 64, 3),
         ("cpu preset (state)", cpu, 64, 5),
         ("cpu preset (state)", cpu, 256, 3),
-        ("cpu U-Net, 4 cameras (image)", cpu_image, 64, 1),
+        ("cpu-image preset (image)", cpu_image, 64, 3),
         ("paper preset (image)", paper, 8, 1),
     ] + ([("paper preset (image)", paper, B, 1) for B in (64, 256)] if args.full else []):
         rate, dt = train_rate(cfg, B, steps)
@@ -174,6 +167,13 @@ def main() -> None:
         print(f"{'paper preset (image)':32s} batch 64/256: not run (--full)")
     r = results[("reference 128/256/512 (state)", 64)] / results[("cpu preset (state)", 64)]
     print(f"cpu preset step is {r:.1f}x faster than the reference width at batch 64")
+    r = results[("cpu-image preset (image)", 64)] / results[("cpu preset (state)", 64)]
+    n = cpu_image.train.num_steps
+    print(
+        f"cpu-image step is {r:.1f}x the cpu preset's at batch 64: its {n} steps take "
+        f"{n * results[('cpu-image preset (image)', 64)] / 3600:.1f} h at this rate "
+        f"(the preset trains with torch_threads {cpu_image.train.torch_threads})"
+    )
 
     print("\n== inference latency per chunk, batch 1 ==")
     for name, cfg in configs.items():

@@ -1,4 +1,4 @@
-"""Diffusion Policy configuration: pydantic models, three presets, overrides from a form or CLI.
+"""Diffusion Policy configuration: pydantic models, four presets, overrides from a form or CLI.
 
 The control plane owns it so that the web app validates a training form (422 naming the
 field) without importing torch; the worker builds the networks from the same model. The
@@ -61,13 +61,21 @@ class UnetConfig(_Section):
 
 
 class EncoderConfig(_Section):
-    """Image encoder (image mode only)."""
+    """Image encoder (image mode only).
+
+    `trunk`: `resnet18` (DP's, GroupNorm) or `conv` (4 conv-GN-ReLU layers, strides 2/2/2/1,
+    a CPU-sized trunk); both end in `width * 8` channels. `resize`: area-downsample every frame
+    to this height (aspect kept) before the crop, so a 96-px dataset trains at 64 or 48 px
+    without regenerating it; 0 keeps the stored size, and it must not exceed that size.
+    """
 
     shared: StrictBool = False  # one CNN for every camera instead of one each
     crop_ratio: Annotated[Number, Field(gt=0.0, le=1.0)] = 0.9  # random crop in training
     feature_dim: PosInt = 64  # per camera, after spatial softmax + linear
     num_keypoints: PosInt = 32
-    width: PosInt = 64  # ResNet-18 stage widths width * (1, 2, 4, 8)
+    width: PosInt = 64  # stage widths width * (1, 2, 4, 8)
+    trunk: Literal["resnet18", "conv"] = "resnet18"
+    resize: Annotated[StrictInt, Field(ge=0, le=4096)] = 0  # 0: the dataset's resolution
 
 
 class DiffusionConfig(_Section):
@@ -92,6 +100,9 @@ class TrainConfig(_Section):
     ema_max_decay: Annotated[Number, Field(ge=0.0, le=1.0)] = 0.9999
     seed: Annotated[StrictInt, Field(ge=0, le=2**31 - 1)] = 42
     num_workers: Annotated[StrictInt, Field(ge=0, le=64)] = 2
+    # decode the training episodes' camera frames into memory once (worker/data/sampler.py):
+    # the loader then copies instead of decompressing; each loader process holds a copy
+    images_in_memory: StrictBool = False
     val_fraction: Annotated[Number, Field(ge=0.0, lt=1.0)] = 0.05  # held-out episodes
     log_every: PosInt = 50  # metrics.jsonl rows (mean train loss since the last row)
     val_every: PosInt = 1000
@@ -185,6 +196,29 @@ _PRESETS: dict[str, dict[str, Any]] = {
             "torch_threads": 1,
         },
     },  # fmt: skip
+    # image mode on a CPU: 4 cameras area-downsampled 96 -> 48 px (43-px crops, 6x6 keypoint
+    # grids), a 4-layer conv-GN trunk per camera, the cpu U-Net; one torch thread (2 OpenMP
+    # threads on a busy 2-core machine ran 20x slower); frames decoded into memory once
+    "cpu-image": {
+        "obs": {
+            "mode": "image",
+            "lowdim_keys": (OBS_JOINTS, OBS_PREV_GRIP),
+            "cameras": CAMERA_NAMES,
+        },
+        "encoder": {"trunk": "conv", "width": 16, "shared": False, "resize": 48},
+        "unet": {"down_dims": (64, 128, 256), "step_embed_dim": 64},
+        "diffusion": {"num_inference_steps": 25},
+        "train": {
+            "batch_size": 64,
+            "num_steps": 16000,
+            "lr": 1e-3,
+            "betas": (0.9, 0.999),
+            "warmup_steps": 500,
+            "torch_threads": 1,
+            "num_workers": 0,  # frames decoded into memory once: loading is a copy
+            "images_in_memory": True,
+        },
+    },  # fmt: skip
     # the study's image policy: a GPU job
     "paper": {
         "obs": {
@@ -197,7 +231,7 @@ _PRESETS: dict[str, dict[str, Any]] = {
     },  # fmt: skip
 }
 PRESETS: tuple[str, ...] = tuple(_PRESETS)
-PresetName = Literal["smoke", "cpu", "paper"]
+PresetName = Literal["smoke", "cpu", "cpu-image", "paper"]
 
 
 def _nest(flat: dict[str, Any]) -> dict[str, Any]:

@@ -101,6 +101,29 @@ def test_dataset_on_a_view_and_with_workers(tmp_path: Path) -> None:
     assert torch.equal(serial["action"], parallel["action"])
 
 
+def test_images_in_memory_give_the_same_windows(tmp_path: Path) -> None:
+    """Decoding every frame once (the CPU image preset's loader) changes where a window's
+    frames come from, not what they are: every window of a view, key by key."""
+    store = _store(tmp_path)
+    view = first_n(store, 2, exclude=[0])
+    spec = WindowSpec(obs_keys=("joints", "cam_front"))
+    lazy = PolicyWindowDataset(view, spec)
+    memory = PolicyWindowDataset(view, spec, images_in_memory=True)
+    assert "cam_front" in memory._get_sampler()._memory  # really decoded up front
+    assert "cam_front" not in lazy._get_sampler()._memory
+    assert len(lazy) == len(memory)
+    for i in range(len(lazy)):
+        a, b = lazy[i], memory[i]
+        for k in spec.obs_keys:
+            assert torch.equal(a["obs"][k], b["obs"][k]), (i, k)
+        assert torch.equal(a["action"], b["action"]), i
+    worker_copy = next(iter(DataLoader(memory, batch_size=8, shuffle=False, num_workers=1)))
+    assert torch.equal(
+        worker_copy["obs"]["cam_front"],
+        torch.stack([memory[i]["obs"]["cam_front"] for i in range(8)]),
+    )
+
+
 def test_split_by_episode() -> None:
     train, val = split_episodes(20, 0.1, seed=0)
     assert len(val) == 2 and not set(train) & set(val)

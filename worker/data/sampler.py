@@ -7,7 +7,10 @@ pad_before = n_obs - 1 and pad_after = n_action - 1 the first window observes th
 twice and the last windows still execute n_action real actions.
 
 Low-dim keys are loaded into memory once (a 200-episode dataset is a few MB); image keys are
-read lazily from zarr, and only the first `n_obs` frames of each window (`key_first_k`).
+read lazily from zarr, and only the first `n_obs` frames of each window (`key_first_k`), unless
+`images_in_memory` decodes them all once as well: a window then costs a memcpy instead of a
+chunk decompression per camera, which on a CPU made the loader slower than a small image
+policy's training step (100 episodes of 4 cameras at 96 px hold about 1.9 GB).
 """
 
 from __future__ import annotations
@@ -76,6 +79,7 @@ class SequenceSampler:
         pad_after: int,
         keys: Sequence[str],
         key_first_k: Mapping[str, int] | None = None,
+        images_in_memory: bool = False,
     ) -> None:
         self.source = source
         self.sequence_length = sequence_length
@@ -94,10 +98,13 @@ class SequenceSampler:
         ep = np.searchsorted(local_stops, self.indices[:, 0], side="right")
         self._offset = (ranges[ep, 0] - local_starts[ep]) if len(ep) else np.zeros(0, np.int64)
         self._memory: dict[str, np.ndarray] = {}
+        self._lazy: dict = {}  # image key -> its zarr array, opened once (not per window)
         for k in self.keys:
-            if not is_image_key(k):
-                arr = source.array(k)
+            arr = source.array(k)
+            if images_in_memory or not is_image_key(k):
                 self._memory[k] = np.concatenate([arr[a:b] for a, b in ranges.tolist()], axis=0)
+            else:
+                self._lazy[k] = arr
 
     def __len__(self) -> int:
         return len(self.indices)
@@ -112,7 +119,7 @@ class SequenceSampler:
             else:
                 src = r + self._offset[i]
                 lo, hi = int(src.min()), int(src.max()) + 1
-                out[k] = self.source.array(k)[lo:hi][src - lo]
+                out[k] = self._lazy[k][lo:hi][src - lo]
         return out
 
 
@@ -132,11 +139,18 @@ class PolicyWindowDataset(Dataset):
 
     Holds only a `ViewSpec`, so DataLoader workers reopen the store themselves (lazily, on the
     first item). Images stay uint8 (n_obs, H, W, 3): scaling happens on the model's device.
+    `images_in_memory`: see the module docstring (each loader process holds its own copy).
     """
 
-    def __init__(self, source: EpisodeStore | EpisodeView | ViewSpec, spec: WindowSpec) -> None:
+    def __init__(
+        self,
+        source: EpisodeStore | EpisodeView | ViewSpec,
+        spec: WindowSpec,
+        images_in_memory: bool = False,
+    ) -> None:
         self.view_spec = source if isinstance(source, ViewSpec) else spec_of(source)
         self.spec = spec
+        self.images_in_memory = images_in_memory
         self._sampler: SequenceSampler | None = None
         self._sampler_source = None if isinstance(source, ViewSpec) else source
         self._len = len(self._get_sampler())
@@ -152,6 +166,7 @@ class PolicyWindowDataset(Dataset):
                 pad_after=s.n_action_steps - 1,
                 keys=[*s.obs_keys, s.action_key],
                 key_first_k={k: s.n_obs_steps for k in s.obs_keys},
+                images_in_memory=self.images_in_memory,
             )
         return self._sampler
 

@@ -109,6 +109,21 @@ def trial_row(meta: dict) -> dict:
     }
 
 
+def _timing_parts(metas: list[dict], trial_wall: float) -> dict[str, float | int | None]:
+    """Sums and trial-wall shares of observe_s and step_s over the trials that record them
+    (records written before the split lack the keys and are left out, counted in `n_split`)."""
+    split = [m["timing"] for m in metas if "observe_s" in m["timing"] and "step_s" in m["timing"]]
+    wall = float(sum(t["wall_s"] for t in split))
+    out: dict[str, float | int | None] = {"n_split": len(split)}
+    for key in ("observe_s", "step_s"):
+        total = float(sum(t[key] for t in split)) if split else None
+        out[key] = total
+        out[key.removesuffix("_s") + "_share"] = (
+            total / wall if total is not None and wall > 0 else None
+        )
+    return out
+
+
 def summarize(
     results: list[TrialResult], *, n_trials: int, seed: int, processes: int, policy: str,
     status: str, wall_s: float, restarts: int = 0, resumed: int = 0, config: dict | None = None,
@@ -146,6 +161,7 @@ def summarize(
     cmd_rot = np.concatenate([r.cmd_rot_deg for r in results]) if results else np.zeros(0)
     infer = float(sum(m["timing"]["infer_s"] for m in metas))
     trial_wall = float(sum(m["timing"]["wall_s"] for m in metas))
+    parts = _timing_parts(metas, trial_wall)
     n_chunks = int(sum(m["n_chunks"] for m in metas))
     nbytes = [int(m.get("bytes") or 0) for m in metas]
     return RunSummary(
@@ -167,6 +183,7 @@ def summarize(
             "infer_share": infer / trial_wall if trial_wall > 0 else None,
             "infer_per_chunk_s": infer / n_chunks if n_chunks else None,
             "sim_s": float(sum(m["timing"]["sim_s"] for m in metas)),
+            **parts,
         },
         artifacts={
             "dir": str(out_dir) if out_dir is not None else None,

@@ -208,13 +208,20 @@ def run_trial(
     robot = ExecutingRobot(env, execution)
     loop = EpisodeLoop(robot, Commander(robot.command, tick_s), tick_s)
     stop_reason = "time limit"
+    observe_s = tick_wall_s = 0.0  # tick_wall_s includes the inference made inside ticks
+    infer_before = source.infer_s
     while env.time < cfg.time_limit - 1e-9:
+        t0 = time.perf_counter()
         try:
             loop.tick(source)
         except NonFiniteChunk:
             stop_reason = "non-finite action"
             break
+        finally:
+            tick_wall_s += time.perf_counter() - t0
+        t0 = time.perf_counter()
         obs = env.observe(images=images and source.wants_images)
+        observe_s += time.perf_counter() - t0
         obs["t"] = np.float64(env.time)
         source.observe(obs)
         decided = early_stop.update(env.time, *log.knot(obs))
@@ -263,6 +270,10 @@ def run_trial(
         "timing": {
             "wall_s": time.perf_counter() - wall0,
             "infer_s": source.infer_s,
+            # env.observe after each knot (renders the cameras of an image policy)
+            "observe_s": observe_s,
+            # loop ticks less their inference: physics, IK and commanding
+            "step_s": max(tick_wall_s - (source.infer_s - infer_before), 0.0),
             "sim_s": float(env.time),
         },
     }

@@ -108,6 +108,8 @@ class DiffusionPolicy(nn.Module):
             num_keypoints=e.num_keypoints,
             width=e.width,
             shared=e.shared,
+            trunk=e.trunk,
+            resize=e.resize,
         )
         u = cfg.unet
         self.unet = ConditionalUnet1D(

@@ -227,7 +227,7 @@ def train_policy(
         n_obs_steps=cfg.n_obs_steps,
         n_action_steps=cfg.n_action_steps,
     )
-    train_ds = PolicyWindowDataset(train_src, wspec)
+    train_ds = PolicyWindowDataset(train_src, wspec, images_in_memory=t.images_in_memory)
     # loaders get their own generator: creating an iterator must not draw from the global RNG,
     # or a resumed run would diverge from an uninterrupted one
     loader_kw: dict[str, Any] = {
