@@ -163,6 +163,20 @@ def _validated(d: dict[str, Any]) -> PolicyConfig:
     return cfg
 
 
+# the cpu preset's networks and schedule, shared by its image variant
+_CPU: dict[str, Any] = {
+    "unet": {"down_dims": (64, 128, 256), "step_embed_dim": 64},
+    "diffusion": {"num_inference_steps": 25},
+    "train": {
+        "batch_size": 64,
+        "num_steps": 16000,
+        "lr": 1e-3,
+        "betas": (0.9, 0.999),
+        "warmup_steps": 500,
+        "torch_threads": 1,
+    },
+}  # fmt: skip
+
 _PRESETS: dict[str, dict[str, Any]] = {
     # seconds on a CPU: tests and pipeline checks
     "smoke": {
@@ -184,18 +198,7 @@ _PRESETS: dict[str, dict[str, Any]] = {
         },
     },  # fmt: skip
     # state mode, about 45 minutes on one CPU core
-    "cpu": {
-        "unet": {"down_dims": (64, 128, 256), "step_embed_dim": 64},
-        "diffusion": {"num_inference_steps": 25},
-        "train": {
-            "batch_size": 64,
-            "num_steps": 16000,
-            "lr": 1e-3,
-            "betas": (0.9, 0.999),
-            "warmup_steps": 500,
-            "torch_threads": 1,
-        },
-    },  # fmt: skip
+    "cpu": _CPU,
     # image mode on a CPU: 4 cameras area-downsampled 96 -> 48 px (43-px crops, 6x6 keypoint
     # grids), a 4-layer conv-GN trunk per camera, the cpu U-Net; one torch thread (2 OpenMP
     # threads on a busy 2-core machine ran 20x slower); frames decoded into memory once
@@ -206,18 +209,10 @@ _PRESETS: dict[str, dict[str, Any]] = {
             "cameras": CAMERA_NAMES,
         },
         "encoder": {"trunk": "conv", "width": 16, "shared": False, "resize": 48},
-        "unet": {"down_dims": (64, 128, 256), "step_embed_dim": 64},
-        "diffusion": {"num_inference_steps": 25},
-        "train": {
-            "batch_size": 64,
-            "num_steps": 16000,
-            "lr": 1e-3,
-            "betas": (0.9, 0.999),
-            "warmup_steps": 500,
-            "torch_threads": 1,
-            "num_workers": 0,  # frames decoded into memory once: loading is a copy
-            "images_in_memory": True,
-        },
+        "unet": _CPU["unet"],
+        "diffusion": _CPU["diffusion"],
+        # frames decoded into memory once: loading is a copy, no loader processes needed
+        "train": {**_CPU["train"], "num_workers": 0, "images_in_memory": True},
     },  # fmt: skip
     # the study's image policy: a GPU job
     "paper": {

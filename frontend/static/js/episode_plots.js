@@ -131,7 +131,8 @@ function drawEpisodePlots(s, err, index) {
     present("plot-error");
     drawn.push(Plotly.react("plot-error", errorTraces(s), panelLayout(s, { title: { text: "position (cm)" }, rangemode: "tozero" }, {
       yaxis2: { title: { text: "orientation (deg)" }, overlaying: "y", side: "right",
-                rangemode: "tozero", zeroline: false, showgrid: false, automargin: true } }), opts));
+                rangemode: "tozero", zeroline: false, showgrid: false, automargin: true,
+                tickmode: "auto", nticks: 6 } }), opts));
     if (!hasMeasured(s)) {
       const note = document.querySelector('.series-missing[data-for="plot-error"]');
       note.textContent = `Episode ${index}'s summary was written before the measured error was `
