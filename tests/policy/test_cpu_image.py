@@ -118,7 +118,8 @@ def test_cpu_image_preset_builds_and_trains_a_step() -> None:
     assert cfg.obs.mode == "image" and cfg.obs.cameras == CAMERA_NAMES
     assert cfg.obs.lowdim_keys == (OBS_JOINTS, OBS_PREV_GRIP)  # no privileged box pose
     assert cfg.unet.down_dims == make_config("cpu").unet.down_dims == (64, 128, 256)
-    assert cfg.train.torch_threads == 1  # the other core runs the image loader workers
+    assert cfg.train.torch_threads == 1 and cfg.train.num_workers == 0
+    assert cfg.train.images_in_memory  # frames decoded once: the loader copies, no workers
     torch.manual_seed(0)
     policy = DiffusionPolicy(cfg, *_spec_norm(cfg))
     n, n_enc = count_parameters(policy), count_parameters(policy.obs_encoder)
