@@ -24,11 +24,16 @@ def get_queue(request: Request) -> JobQueue:
 def get_session(request: Request) -> Iterator[Session]:
     """A session for the request. A route that writes commits it itself before returning:
     the teardown runs in another pool thread, and a write lock held until a thread frees up
-    stalls every other writer (the 30 s stalls of issue 19)."""
+    stalls every other writer (the 30 s stalls of issue 19).
+
+    `scope="function"` below ends the session before the response is sent: with FastAPI's
+    default ("request") the teardown's commit ran after the client already had the answer, so
+    a browser following a 201 to the new study's page could read the database before the
+    study was in it (a 404 where the grid should be)."""
     with session_scope(request.app.state.sessions) as session:
         yield session
 
 
 SettingsDep = Annotated[Settings, Depends(get_settings)]
 QueueDep = Annotated[JobQueue, Depends(get_queue)]
-SessionDep = Annotated[Session, Depends(get_session)]
+SessionDep = Annotated[Session, Depends(get_session, scope="function")]

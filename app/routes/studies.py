@@ -83,6 +83,7 @@ def _submit(session: SessionDep, defn: StudyDefinition, request: Request) -> Stu
         raise problem(422, str(err), ["body", "source", "dataset_id"]) from err
     except ValidationError as err:
         raise _validation_422(err) from err
+    session.commit()
     return StudySubmitted(id=sub.study.id, name=sub.study.name, created_jobs=sub.created,
                           reused_jobs=sub.reused)  # fmt: skip
 
@@ -149,6 +150,7 @@ def study_yaml(study_id: StudyId, session: SessionDep) -> Response:
 def cancel_study(study_id: StudyId, session: SessionDep) -> StudyStatus:
     study = _study_or_404(session, study_id)
     cancel(session, study)
+    session.commit()
     return study_status(session, study)
 
 

@@ -34,13 +34,15 @@ class RunningSystem:
         self.port = free_port()
         self.data_dir = data_dir
         env = worker_env(data_dir, CLAB_PORT=str(self.port), CLAB_HOST="127.0.0.1")
-        self.proc = subprocess.Popen(
-            [sys.executable, "-m", "app", "serve", "--workers", str(workers)],
-            cwd=REPO,
-            env=env,
-            stdout=subprocess.DEVNULL,
-            stderr=subprocess.DEVNULL,
-        )
+        self.log = data_dir / "server.log"  # shown with a failing test's report (hook below)
+        with self.log.open("wb") as log:
+            self.proc = subprocess.Popen(
+                [sys.executable, "-m", "app", "serve", "--workers", str(workers)],
+                cwd=REPO,
+                env=env,
+                stdout=log,
+                stderr=subprocess.STDOUT,
+            )
 
     @property
     def url(self) -> str:
@@ -64,6 +66,26 @@ class RunningSystem:
                 self.proc.wait(timeout=30)
             except subprocess.TimeoutExpired:
                 self.proc.kill()
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_makereport(item, call):  # noqa: ANN001, ANN201
+    """A failing browser test's report also shows where the page was, what it said, and the
+    end of the server's log: a flake on a loaded CI machine is then diagnosable from the log."""
+    outcome = yield
+    report = outcome.get_result()
+    if report.when != "call" or not report.failed:
+        return
+    page, sysm = item.funcargs.get("browser_page"), item.funcargs.get("system")
+    if page is not None:
+        try:
+            text = page.locator("body").inner_text(timeout=2_000)[:2_000]
+            report.sections.append(("page", f"{page.url}\n{text}"))
+        except Exception as err:  # noqa: BLE001 - a diagnostic must not mask the failure
+            report.sections.append(("page", f"unreadable: {err}"))
+    if isinstance(sysm, RunningSystem) and sysm.log.exists():
+        tail = sysm.log.read_text(errors="replace").splitlines()[-60:]
+        report.sections.append(("server log (last 60 lines)", "\n".join(tail)))
 
 
 @pytest.fixture
