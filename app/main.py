@@ -28,6 +28,7 @@ from app.routes import (
 )
 from app.security import GuardMiddleware, LoginLimiter
 from control.db import make_engine, make_session_factory
+from control.job_kinds import OU_SMOOTHING_S
 from control.queue import JobQueue
 from control.settings import Settings
 from control.vocab import OUTCOME_NAMES, OUTCOMES
@@ -75,7 +76,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.sessions = sessions
     app.state.queue = JobQueue(sessions, settings.lease_seconds, settings.max_attempts)
     templates = Jinja2Templates(directory=str(FRONTEND / "templates"))
-    templates.env.globals.update(OUTCOMES=OUTCOMES, OUTCOME_NAMES=OUTCOME_NAMES)
+    templates.env.globals.update(
+        OUTCOMES=OUTCOMES, OUTCOME_NAMES=OUTCOME_NAMES, OU_SMOOTHING_S=OU_SMOOTHING_S
+    )
     app.state.templates = templates
     app.state.login_limiter = LoginLimiter(settings.login_attempts_per_minute)
 

@@ -69,6 +69,10 @@ DatasetName = Annotated[
 Seed = Annotated[int, Field(ge=0, le=2**31 - 1)]
 
 GRIP_DOC = "finger force limit (N) per finger, set on top of the named world"
+# Perturbation noise low-pass (s) that studies and the Datasets form use: keeps the drift,
+# removes the 100 Hz jitter that drops a compliant 9 N grasp (docs/WORLD.md). A job row without
+# `smoothing_s` ran unfiltered, so the job's own default stays 0.
+OU_SMOOTHING_S = 0.25
 WORLD_SET_DOC = 'world fields set on top of the named world, e.g. {"gripper.pad_friction": 0.8}'
 
 
@@ -136,6 +140,11 @@ class PerturbDatasetParams(JobParams):
     seed: Seed = 0
     max_retries: int = Field(default=5, ge=0, le=50)
     arm: Literal["both", "left", "right"] = "both"
+    smoothing_s: float = Field(
+        default=0.0, ge=0.0, le=5.0,
+        description=f"s, time constant of the low-pass on the noise path (0: unfiltered; "
+        f"studies and the Datasets form use {OU_SMOOTHING_S})",
+    )  # fmt: skip
 
 
 class TrainPolicyParams(JobParams):

@@ -33,7 +33,7 @@ from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from control import dag
-from control.job_kinds import JOB_KINDS, DatasetName, Seed
+from control.job_kinds import JOB_KINDS, OU_SMOOTHING_S, DatasetName, Seed
 from control.models import Dataset, Job, JobState, Study, utcnow
 from control.policy_config import ConfigError, PresetName, make_config
 from control.queue import dataset_name_taken, release_failed_datasets
@@ -50,7 +50,8 @@ class GenerateSource(_Spec):
     kind: Literal["generate"] = "generate"
     n_episodes: int = Field(default=220, ge=1, le=10_000)
     seed: Seed = 0
-    world: WorldName = "firm-16N"
+    # the world where breaking the constraint costs the task in proportion (docs/WORLD.md)
+    world: WorldName = "compliant-9N"
     processes: int = Field(default=1, ge=1, le=16)
     obs_mode: Literal["state", "image"] = "state"  # image: for image-mode presets (`paper`)
     image_size: int = Field(default=96, ge=16, le=512)  # image mode only
@@ -146,6 +147,7 @@ class StudyDefinition(_Spec):
     sizes: list[int] = Field(default_factory=lambda: [50, 100, 150, 200], min_length=1)
     levels: list[Level] = Field(default_factory=lambda: list(DEFAULT_LEVELS), min_length=1)
     alpha: float = Field(default=0.01, ge=0.0, le=10.0)
+    smoothing_s: float = Field(default=OU_SMOOTHING_S, ge=0.0, le=5.0)  # noise low-pass
     seed: Seed = 0  # perturbation noise and the nested-subset draw
     max_retries: int = Field(default=5, ge=0, le=50)
     train: TrainSpec = Field(default_factory=TrainSpec)
@@ -198,6 +200,13 @@ class StudyDefinition(_Spec):
         if not isinstance(data, dict):
             raise ValueError("a study file is a YAML mapping")
         return cls.model_validate(data)
+
+    @classmethod
+    def stored(cls, config: dict[str, Any]) -> StudyDefinition:
+        """The definition a `studies` row recorded. A row written before `smoothing_s` existed
+        ran its levels unfiltered, so its absence there means 0 (not today's default), and the
+        row plans the jobs, and content keys, it ran."""
+        return cls.model_validate({"smoothing_s": 0.0, **config})
 
 
 def cell_name(size: int, level: str) -> str:
@@ -253,11 +262,13 @@ def plan(defn: StudyDefinition) -> list[PlannedJob]:
     else:
         source_input, source_deps = {}, []
         source_const = {"source_dataset_id": src.dataset_id}
+    # only when filtered: an unfiltered level plans the job (and content key) it did before
+    smoothing = {"smoothing_s": defn.smoothing_s} if defn.smoothing_s > 0 else {}
     for lv in defn.levels:
         jobs.append(PlannedJob(
             f"level/{lv.name}", "perturb_dataset",
             {"name": f"{n}-{lv.name}", "eta": lv.eta, "alpha": defn.alpha, "seed": defn.seed,
-             "max_retries": defn.max_retries, **source_const},
+             "max_retries": defn.max_retries, **smoothing, **source_const},
             deps=list(source_deps), inputs=dict(source_input),
         ))  # fmt: skip
     jobs.append(PlannedJob(

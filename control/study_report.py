@@ -79,7 +79,7 @@ def _cell_state(stages: dict[str, Job | None]) -> tuple[str, str | None]:
 
 
 def study_status(s: Session, study: Study) -> StudyStatus:
-    defn = StudyDefinition.model_validate(study.config)
+    defn = StudyDefinition.stored(study.config)
     found = job_ids(s, defn)
     subsets = found.get("subsets")
     cells_ds = ((subsets.result or {}).get("cells") or {}) if subsets is not None else {}

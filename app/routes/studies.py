@@ -141,7 +141,7 @@ def _media(media_type: str, schema: dict[str, Any] | None = None) -> dict[int | 
 )
 def study_yaml(study_id: StudyId, session: SessionDep) -> Response:
     study = _study_or_404(session, study_id)
-    text = StudyDefinition.model_validate(study.config).to_yaml()
+    text = StudyDefinition.stored(study.config).to_yaml()
     headers = {"content-disposition": f'attachment; filename="study-{study.id}.yaml"'}
     return Response(text, media_type="application/yaml", headers=headers)
 
@@ -158,7 +158,7 @@ def cancel_study(study_id: StudyId, session: SessionDep) -> StudyStatus:
 def resume_study(study_id: StudyId, request: Request, session: SessionDep) -> StudySubmitted:
     """Queue again whatever failed, was cancelled or blocked; finished work is reused."""
     study = _study_or_404(session, study_id)
-    return _submit(session, StudyDefinition.model_validate(study.config), request)
+    return _submit(session, StudyDefinition.stored(study.config), request)
 
 
 @router.get("/{study_id}/report.json", responses=responses(404))

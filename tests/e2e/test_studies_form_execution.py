@@ -92,7 +92,8 @@ def test_the_execution_axis_from_the_studies_form(app_only, browser_page, data_d
     page.wait_for_url("**/studies/*", timeout=30_000)
     assert "execution" not in body
     assert StudyDefinition.model_validate(body) == StudyDefinition.model_validate(TWO_BY_TWO)
-    assert sorted(_job_keys(data_dir)) == sorted(KEYS_BEFORE.values())
+    plain_keys = sorted(j.key for j in plan(StudyDefinition.model_validate(TWO_BY_TWO)))
+    assert sorted(_job_keys(data_dir)) == plain_keys
     sid = int(page.url.rsplit("/", 1)[1])
     stored = httpx.get(f"{url}/api/studies/{sid}/study.yaml", timeout=10).text
     assert "execution" not in stored  # what was stored has no axis either
@@ -120,7 +121,7 @@ def test_the_execution_axis_from_the_studies_form(app_only, browser_page, data_d
     SHOT.parent.mkdir(parents=True, exist_ok=True)
     page.screenshot(path=str(SHOT), full_page=True)
     screenshot(page, "studies_form_execution_refused")
-    assert sorted(_job_keys(data_dir)) == sorted(KEYS_BEFORE.values())  # nothing queued
+    assert sorted(_job_keys(data_dir)) == plain_keys  # nothing queued
 
     # 3. all four options: the definition the YAML file gives; only their jobs are added
     page.select_option("#exec-project-leader", "right")

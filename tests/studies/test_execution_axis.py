@@ -13,6 +13,7 @@ import json
 
 import httpx
 import pytest
+import yaml
 from pydantic import ValidationError
 
 from control.db import make_engine, make_session_factory, session_scope
@@ -42,6 +43,10 @@ KEYS_BEFORE = {
     "evaluate/3/L3/s0": "28d615f02d1502992f6e5d3c603a3e1282ba5906",
     "analyze/3/L3/s0": "6d3eece8d6107334adf2cf7bbb5931d4a9d3b7d7",
 }  # fmt: skip
+# TWO_BY_TWO with the defaults of that code made explicit (the world and the noise filter the
+# studies' defaults have since changed), so it plans what that code planned
+PRE_SMOOTHING = {**TWO_BY_TWO, "source": {**TWO_BY_TWO["source"], "world": "firm-16N"},
+                 "smoothing_s": 0.0}  # fmt: skip
 # sha256 of the JSON list of (name, key) of examples/studies/cpu-16N-small.yaml, same code.
 SMALL_BEFORE = "2e7b8c18965813c34f88c0e4cdb916039cab361d9ff9dc129e7a0518e31ab316"
 AXIS = [
@@ -53,13 +58,15 @@ AXIS = [
 
 
 def test_a_definition_without_the_axis_plans_the_same_jobs_and_keys_as_before():
-    defn = StudyDefinition.model_validate(TWO_BY_TWO)
+    defn = StudyDefinition.model_validate(PRE_SMOOTHING)
     assert defn.execution is None
     assert {j.name: j.key for j in plan(defn)} == KEYS_BEFORE
-    small = StudyDefinition.from_yaml(
-        (REPO / "examples" / "studies" / "cpu-16N-small.yaml").read_text()
-    )
-    pairs = [(j.name, j.key) for j in plan(small)]
+    # a row stored by that code (no `smoothing_s` key) is read as unfiltered: same keys
+    row = defn.model_dump(mode="json")
+    row.pop("smoothing_s")
+    assert {j.name: j.key for j in plan(StudyDefinition.stored(row))} == KEYS_BEFORE
+    example = yaml.safe_load((REPO / "examples" / "studies" / "cpu-16N-small.yaml").read_text())
+    pairs = [(j.name, j.key) for j in plan(StudyDefinition.stored(example))]
     assert hashlib.sha256(json.dumps(pairs).encode()).hexdigest() == SMALL_BEFORE
     # an old stored config (no `execution` key) validates, and its YAML stays without one
     stored = defn.model_dump(mode="json")
@@ -69,7 +76,7 @@ def test_a_definition_without_the_axis_plans_the_same_jobs_and_keys_as_before():
 
 
 def test_the_axis_evaluates_every_cells_policy_once_per_option():
-    defn = StudyDefinition.model_validate({**TWO_BY_TWO, "execution": AXIS})
+    defn = StudyDefinition.model_validate({**PRE_SMOOTHING, "execution": AXIS})
     assert [e.label for e in defn.execution] == [
         "plain", "project-left", "project-left+interp", "guide-0.01-all"]  # fmt: skip
     jobs = plan(defn)

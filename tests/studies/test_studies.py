@@ -8,6 +8,7 @@ import pytest
 from pydantic import ValidationError
 
 from control.db import session_scope
+from control.job_kinds import JOB_KINDS, OU_SMOOTHING_S
 from control.models import Dataset, Episode, Job, JobDependency, JobState, Study
 from control.studies import Level, StudyDefinition, cancel, plan, submit
 
@@ -51,6 +52,23 @@ def test_plan_has_one_perturbation_per_level_one_subset_job_and_a_chain_per_cell
     # a change upstream changes every key below it, and nothing beside it
     other = plan(StudyDefinition.model_validate({**TWO_BY_TWO, "seed": 9}))
     assert {j.name for j, o in zip(jobs, other, strict=True) if j.key == o.key} == {"source"}
+
+
+def test_a_default_study_is_generated_in_compliant_9n_and_perturbed_with_smoothed_noise():
+    # the world where the constraint error costs the task, and the noise its grasp survives
+    jobs = {j.name: j for j in plan(StudyDefinition.model_validate(TWO_BY_TWO))}
+    assert jobs["source"].params["world"] == "compliant-9N"
+    for lv in ("L0", "L3"):
+        assert jobs[f"level/{lv}"].params["smoothing_s"] == OU_SMOOTHING_S == 0.25
+        assert JOB_KINDS["perturb_dataset"].model_validate(
+            {**jobs[f"level/{lv}"].params, "source_dataset_id": 1}).smoothing_s == 0.25  # fmt: skip
+    unfiltered = StudyDefinition.model_validate({**TWO_BY_TWO, "smoothing_s": 0})
+    raw = {j.name: j for j in plan(unfiltered)}
+    assert "smoothing_s" not in raw["level/L3"].params  # the job's default: unfiltered
+    assert JOB_KINDS["perturb_dataset"].model_validate(
+        {**raw["level/L3"].params, "source_dataset_id": 1}).smoothing_s == 0  # fmt: skip
+    assert raw["level/L3"].key != jobs["level/L3"].key
+    assert raw["source"].key == jobs["source"].key
 
 
 def test_submission_is_idempotent_and_resume_requeues_only_dead_jobs(queue):

@@ -6,6 +6,14 @@ orientation (3, rotation vector in radians, applied in the world frame: R' = exp
 Z evolves only during transport (while the source episode's lock was engaged) and is frozen
 after it, so the command does not jump when the grippers let go.
 
+Smoothing (`smoothing_s` = tau > 0): the sampled path then goes through a critically damped
+low-pass (two first-order stages of time constant tau / 2, `smooth_path`) before it reaches the
+commands. The SDE's own sample paths are rough, and sampled at 100 Hz they jerk the commanded
+pose by eta sqrt(dt) every tick; a 9 N grip on compliant wrists loses the box to that jitter
+long before the drift matters (docs/WORLD.md, "What drops a perturbed grasp"). The filter keeps
+the drift (time scales well above tau), which is the constraint violation the study varies, and
+removes the jitter, which no teleoperator's hand produces. tau = 0 is the unfiltered process.
+
 Which arm: `arm="both"` (the default) gives each arm its own independent process; "left" or
 "right" perturbs that arm only. The lock is off for a perturbed arm: its joints follow the
 noisy pose through the analytic IK (nearest branch, same psi as the source), so the grippers'
@@ -55,6 +63,24 @@ def ou_path(n: int, dt: float, alpha: float, eta: float, active: np.ndarray, rng
     return Z
 
 
+def smooth_path(Z: np.ndarray, dt: float, tau: float) -> np.ndarray:
+    """(n, d) Z through two cascaded first-order low-passes of time constant tau / 2 each (a
+    critically damped second-order filter, unit gain at DC, exact for a piecewise-constant
+    input); starts at rest, so a path that is zero up to k stays exactly zero up to k."""
+    Z = np.asarray(Z, dtype=float)
+    if tau <= 0.0:
+        return Z.copy()
+    a = -np.expm1(-dt / (tau / 2.0))
+    out = np.empty_like(Z)
+    y1 = np.zeros(Z.shape[1:])
+    y2 = np.zeros(Z.shape[1:])
+    for k in range(len(Z)):
+        y1 = y1 + a * (Z[k] - y1)
+        y2 = y2 + a * (y1 - y2)
+        out[k] = y2
+    return out
+
+
 @dataclass
 class PerturbedCommands:
     q_cmd: np.ndarray  # (N, 14) joint commands to replay
@@ -70,13 +96,15 @@ def perturb_commands(
     alpha: float,
     dt: float,
     rng: np.random.Generator,
+    smoothing_s: float = 0.0,
 ) -> PerturbedCommands:
-    """Noisy joint commands: FK of the recorded command, plus OU noise, back through IK."""
+    """Noisy joint commands: FK of the recorded command, plus OU noise (low-passed with time
+    constant `smoothing_s` when it is positive), back through IK."""
     q_cmd = np.asarray(q_cmd, dtype=float)
     n = len(q_cmd)
     Z = np.zeros((n, 2, 6))
     for a in arms:
-        Z[:, a] = ou_path(n, dt, alpha, eta, transport, rng)
+        Z[:, a] = smooth_path(ou_path(n, dt, alpha, eta, transport, rng), dt, smoothing_s)
     out = q_cmd.copy()
     failures = 0
     if not np.any(Z):
@@ -139,12 +167,15 @@ def regenerate(
     arm: str,
     rng: np.random.Generator,
     images: bool,
+    smoothing_s: float = 0.0,
 ) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray], dict[str, Any]]:
     """One perturbed regeneration of a source episode: (data, stream, attrs)."""
     teleop_hz = float(attrs.get("teleop_hz", 100.0))
     policy_hz = float(attrs.get("policy_hz", 10.0))
     transport = np.asarray(stream["lock"], dtype=bool)
-    pert = perturb_commands(stream["q_cmd"], transport, ARMS[arm], eta, alpha, 1.0 / teleop_hz, rng)
+    pert = perturb_commands(
+        stream["q_cmd"], transport, ARMS[arm], eta, alpha, 1.0 / teleop_hz, rng, smoothing_s
+    )
     box = BoxPose2D(**attrs["box_start"])
     data, outcome = replay_commands(
         env, box, pert.q_cmd, stream["grip"], teleop_hz, policy_hz, images
@@ -154,10 +185,9 @@ def regenerate(
         if key.startswith(TELEOP_PREFIX):
             data[key] = value
     new_stream = {**stream, "q_cmd": pert.q_cmd, "ou_Z": pert.Z.reshape(len(pert.Z), 12)}
-    new_attrs = {
-        **attrs,
-        "outcome": outcome,
-        "perturbation": {"eta": eta, "alpha": alpha, "arm": arm, "dt": 1.0 / teleop_hz,
-                         "ik_failures": pert.ik_failures},
-    }  # fmt: skip
+    perturbation = {"eta": eta, "alpha": alpha, "arm": arm, "dt": 1.0 / teleop_hz,
+                     "ik_failures": pert.ik_failures}  # fmt: skip
+    if smoothing_s > 0.0:  # absent: the unfiltered process (episodes recorded before the option)
+        perturbation["smoothing_s"] = smoothing_s
+    new_attrs = {**attrs, "outcome": outcome, "perturbation": perturbation}
     return data, new_stream, new_attrs

@@ -265,9 +265,8 @@ def run_perturb_dataset(ctx: JobContext, params: PerturbDatasetParams) -> dict[s
             for attempt in range(retries + 1):
                 attempts_total += 1
                 rng = np.random.default_rng([params.seed, si, attempt])
-                out = regenerate(
-                    env, data, stream, attrs, params.eta, params.alpha, params.arm, rng, images
-                )
+                out = regenerate(env, data, stream, attrs, params.eta, params.alpha, params.arm,
+                                 rng, images, params.smoothing_s)  # fmt: skip
                 ctx.check()
                 if out[2]["outcome"]["outcome"] == "I":
                     kept = out

@@ -46,6 +46,7 @@ document.addEventListener("DOMContentLoaded", () => {
       launch("perturb_dataset", {
         source_dataset_id: numberField("pert-source"), name: field("pert-name"),
         eta: numberField("pert-eta"), seed: numberField("pert-seed"), arm: field("pert-arm"),
+        smoothing_s: numberField("pert-smoothing"),
       });
     });
   }

@@ -64,7 +64,8 @@ function studyDefinition() {
   return {
     name: field("study-name"), description: field("study-description"), source,
     sizes: listField("study-sizes"), levels: levelsField("study-levels"),
-    alpha: numberOrText(field("study-alpha")), seed: numberOrText(field("study-seed")),
+    alpha: numberOrText(field("study-alpha")), smoothing_s: numberOrText(field("study-smoothing")),
+    seed: numberOrText(field("study-seed")),
     train: { preset: field("train-preset"), overrides: JSON.parse(field("train-overrides") || "{}"),
              seeds: listField("train-seeds") },
     evaluation: {
