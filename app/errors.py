@@ -13,7 +13,7 @@ from typing import Any
 from fastapi import FastAPI, HTTPException, Request
 from fastapi.encoders import jsonable_encoder
 from fastapi.exceptions import RequestValidationError
-from fastapi.responses import JSONResponse
+from fastapi.responses import JSONResponse, Response
 from fastapi.routing import iter_route_contexts
 from pydantic import BaseModel, Field
 from starlette.exceptions import HTTPException as StarletteHTTPException
@@ -151,15 +151,38 @@ def document_errors(app: FastAPI) -> None:
     app.openapi = openapi  # type: ignore[method-assign]
 
 
+def wants_page(request: Request) -> bool:
+    """A browser asking for a page (a stale link to a deleted study) gets the error inside the
+    app's frame; the API, static files and every other client keep the JSON body."""
+    path = request.url.path
+    if request.method != "GET" or path.startswith(("/api/", "/static/", "/vendor/")):
+        return False
+    return "text/html" in request.headers.get("accept", "")
+
+
+def error_page(
+    request: Request, status: int, detail: list[dict[str, Any]], headers: dict | None = None
+) -> Response:
+    """The error body's messages as a page of the app (frontend/templates/error.html)."""
+    kind = TYPES.get(status, "unprocessable" if status == 422 else "error")
+    return request.app.state.templates.TemplateResponse(
+        request, "error.html", {"status": status, "detail": detail, "kind": kind},
+        status_code=status, headers=headers,
+    )  # fmt: skip
+
+
 def install(app: FastAPI) -> None:
     document_errors(app)
 
     @app.exception_handler(RequestValidationError)
-    async def _validation(_request: Request, exc: RequestValidationError) -> JSONResponse:
-        return JSONResponse({"detail": validation_items(list(exc.errors()))}, status_code=422)
+    async def _validation(request: Request, exc: RequestValidationError) -> Response:
+        detail = validation_items(list(exc.errors()))
+        if wants_page(request):
+            return error_page(request, 422, detail)
+        return JSONResponse({"detail": detail}, status_code=422)
 
     @app.exception_handler(StarletteHTTPException)
-    async def _http(request: Request, exc: StarletteHTTPException) -> JSONResponse:
+    async def _http(request: Request, exc: StarletteHTTPException) -> Response:
         headers = dict(exc.headers or {})
         if exc.status_code == 405:
             headers["Allow"] = ", ".join(sorted(allowed_methods(app, request.scope)))
@@ -171,4 +194,6 @@ def install(app: FastAPI) -> None:
         else:
             msg = str(exc.detail)
             detail = [item([], msg, TYPES.get(exc.status_code, "error"))]
+        if wants_page(request):
+            return error_page(request, exc.status_code, detail, headers)
         return JSONResponse({"detail": detail}, status_code=exc.status_code, headers=headers)
