@@ -16,6 +16,7 @@ levels:
   - {name: L0, eta: 0.0}
   - {name: L3, eta: 0.005}
 alpha: 0.01
+smoothing_s: 0.0  # the unfiltered noise of the documented run (README, docs/results.md)
 seed: 0
 train:
   preset: cpu

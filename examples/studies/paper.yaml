@@ -7,7 +7,7 @@ source:
   kind: generate
   n_episodes: 250  # headroom over the largest size: perturbation may drop episodes
   seed: 0
-  world: firm-16N
+  world: compliant-9N  # where the constraint error costs the task (docs/WORLD.md)
   obs_mode: image  # the paper preset observes images
   image_size: 96
   processes: 8
@@ -18,6 +18,7 @@ levels:
   - {name: L2, eta: 0.0025}
   - {name: L3, eta: 0.005}
 alpha: 0.01
+smoothing_s: 0.25  # low-pass on the noise: keeps the drift, not the 100 Hz jitter
 seed: 0
 train:
   preset: paper

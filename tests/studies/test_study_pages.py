@@ -132,13 +132,20 @@ def test_a_refused_study_names_the_field(live_app):
     assert r.status_code == 422 and r.json()["detail"][0]["loc"] == ["body", "sizes", 1]
 
 
-@pytest.mark.parametrize("name", ["cpu-16N-small", "paper"])
+@pytest.mark.parametrize("name", ["cpu-16N-small", "cpu-compliant-small", "paper"])
 def test_example_study_files_load_and_queue(name, queue):
     defn = StudyDefinition.from_yaml((REPO / "examples" / "studies" / f"{name}.yaml").read_text())
-    assert defn.name == name and defn.analysis and defn.source.world == "firm-16N"
+    assert defn.name == name and defn.analysis
+    # the documented 16 N run used the unfiltered noise; the others the chosen world's
+    world, smoothing = ("firm-16N", 0.0) if name == "cpu-16N-small" else ("compliant-9N", 0.25)
+    assert (defn.source.world, defn.smoothing_s) == (world, smoothing)
     if name == "paper":
         assert (len(defn.sizes), len(defn.levels), defn.evaluation.n_trials) == (4, 4, 200)
         assert defn.train.preset == "paper" and defn.source.obs_mode == "image"
+    elif name == "cpu-compliant-small":
+        assert defn.sizes == [50, 100] and [lv.eta for lv in defn.levels] == [0.0, 0.005]
+        assert defn.train.overrides == {}  # the preset's full 16000 steps
+        assert (defn.train.preset, defn.evaluation.n_trials) == ("cpu", 100)
     else:
         assert defn.sizes == [50, 100] and [lv.eta for lv in defn.levels] == [0.0, 0.005]
         assert (defn.train.preset, defn.evaluation.n_trials) == ("cpu", 100)
