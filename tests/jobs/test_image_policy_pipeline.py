@@ -1,8 +1,8 @@
 """An image policy goes through the same jobs and pages as a state one, unchanged: four-camera
 demonstrations -> a `cpu-image` policy (2 training steps: the plumbing, not the skill) ->
-evaluate, with its cameras rendered -> curvature analysis -> the comparison view next to a
-state-observing run; and a study definition with an image source and the preset plans and
-queues."""
+evaluate, with its cameras rendered -> curvature analysis -> the comparison view next to the
+scripted baseline's run (which observes state); and a study definition with an image source
+and the preset plans and queues."""
 
 from __future__ import annotations
 
@@ -12,6 +12,9 @@ from control.db import make_engine, make_session_factory, session_scope
 from control.models import EvalRun, Policy
 from control.studies import StudyDefinition, plan, submit
 from control.vocab import CAMERA_NAMES
+from control.world import WorldConfig
+from worker.evaluation.policies import CheckpointPolicy
+from worker.evaluation.rollout import policy_world
 
 TRAIN = {"train.num_steps": 2, "train.val_fraction": 0.0, "train.checkpoint_every": 2}
 
@@ -48,11 +51,16 @@ def test_a_cpu_image_policy_is_evaluated_analysed_and_compared_like_a_state_one(
         obs = policy.config["obs"]
         run = s.get(EvalRun, image_run)
         summary, world = run.summary, run.world
+        checkpoint = settings.data_dir / policy.checkpoint_path
     engine.dispose()
     assert obs["mode"] == "image" and tuple(obs["cameras"]) == CAMERA_NAMES
     assert world["name"] == "firm-16N"  # evaluated in its data's world
     assert summary["n"] == 1 and "analysis" in summary
-    assert summary["timing"]["observe_share"] > 0  # the cameras were rendered for the policy
+    # the trial env renders exactly the four cameras the checkpoint consumes, at the data's size
+    policy_obj = CheckpointPolicy(checkpoint)
+    rendered = policy_world(policy_obj, WorldConfig.model_validate(world)).cameras
+    assert rendered.names == CAMERA_NAMES and (rendered.width, rendered.height) == (96, 96)
+    assert summary["timing"]["observe_s"] > 0 and summary["timing"]["infer_s"] > 0
 
     url = live_app.url
     runs = httpx.get(f"{url}/api/evals?runs={image_run},{state_run}", timeout=30).json()

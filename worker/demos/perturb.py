@@ -13,6 +13,8 @@ pose by eta sqrt(dt) every tick; a 9 N grip on compliant wrists loses the box to
 long before the drift matters (docs/WORLD.md, "What drops a perturbed grasp"). The filter keeps
 the drift (time scales well above tau), which is the constraint violation the study varies, and
 removes the jitter, which no teleoperator's hand produces. tau = 0 is the unfiltered process.
+The filtered path settles onto the frozen value within a few tau after transport instead of
+stopping at once.
 
 Which arm: `arm="both"` (the default) gives each arm its own independent process; "left" or
 "right" perturbs that arm only. The lock is off for a perturbed arm: its joints follow the
@@ -65,8 +67,9 @@ def ou_path(n: int, dt: float, alpha: float, eta: float, active: np.ndarray, rng
 
 def smooth_path(Z: np.ndarray, dt: float, tau: float) -> np.ndarray:
     """(n, d) Z through two cascaded first-order low-passes of time constant tau / 2 each (a
-    critically damped second-order filter, unit gain at DC, exact for a piecewise-constant
-    input); starts at rest, so a path that is zero up to k stays exactly zero up to k."""
+    critically damped second-order filter with unit gain at DC; each stage is the exact
+    discretization of its lag for an input held over a tick). It starts at rest, so a path
+    that is zero up to k stays exactly zero up to k."""
     Z = np.asarray(Z, dtype=float)
     if tau <= 0.0:
         return Z.copy()
