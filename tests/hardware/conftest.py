@@ -19,7 +19,7 @@ import pytest
 from worker.hardware.bus import Bus
 from worker.hardware.fake_driver import FakeDriver, FakeDriverConfig
 from worker.hardware.lcm_robot import LcmRobot, LcmRobotConfig
-from worker.hardware.realtime import realtime
+from worker.hardware.realtime import frozen_heap, realtime
 
 REPO = Path(__file__).resolve().parents[2]
 NS_URL = "udpm://239.255.76.67:7667?ttl=0"  # only ever used inside a private namespace
@@ -84,7 +84,9 @@ def make_cell(tmp_path: Path) -> Iterator:
         cells.append(cell)
         return cell
 
-    with realtime(RT_PRIORITY):  # the test's thread too: it shares the GIL with the cell's
+    # The test's thread runs real-time too (it shares the GIL with the cell's), and the suite's
+    # heap is frozen: a full collection of it stalls every thread past the 50 ms watchdog.
+    with realtime(RT_PRIORITY), frozen_heap():
         yield make
         for cell in cells:
             cell.driver.close()

@@ -25,7 +25,7 @@ from worker.episode.robot import Robot
 from worker.hardware.bus import Bus
 from worker.hardware.fake_driver import FakeDriver, FakeDriverConfig
 from worker.hardware.lcm_robot import LcmRobot, LcmRobotConfig, hand_labelled_verdict
-from worker.hardware.realtime import make_realtime
+from worker.hardware.realtime import frozen_heap, make_realtime
 from worker.robot import kinematics
 
 CALLS = ("apply", "begin_episode", "check_start", "drain", "estop", "reset_estop", "state",
@@ -46,6 +46,16 @@ def _serve(
 ) -> None:
     """The child: connect, then answer (name, args) requests until told to close or orphaned."""
     make_realtime(config.realtime_priority)
+    with frozen_heap():  # the child's imports: never scanned mid-cycle
+        _run(conn, config, log_path, simulate)
+
+
+def _run(
+    conn: Connection,
+    config: LcmRobotConfig,
+    log_path: str | None,
+    simulate: FakeDriverConfig | None,
+) -> None:
     cell: tuple[Bus, FakeDriver] | None = None
     if simulate is None:
         robot = LcmRobot(config, log_path=log_path)
