@@ -370,6 +370,17 @@ class HardwareSessionParams(JobParams):
         return self
 
 
+def hardware_log_name(job_id: int) -> str:
+    """Where a hardware session's LCM log lives, relative to the data dir."""
+    return f"hardware/session_{job_id:06d}.lcmlog"
+
+
+def hardware_series_name(job_id: int) -> str:
+    """Where the worker writes a hardware session's time series (decoded from its log) for the
+    replay page's plots, relative to the data dir."""
+    return f"hardware/session_{job_id:06d}.series.json"
+
+
 class StudySubsetsParams(JobParams):
     """A study's nested subsets: from the source episodes that survived at every level, one
     seeded permutation; each size takes its first `size` episodes at every level

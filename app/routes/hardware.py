@@ -16,18 +16,18 @@ import datetime as dt
 from typing import Annotated
 
 from fastapi import APIRouter, Path, Request
-from fastapi.responses import HTMLResponse
+from fastapi.responses import FileResponse, HTMLResponse
 from pydantic import BaseModel, Field
 from sqlalchemy import select
 
-from app.deps import QueueDep, SessionDep
+from app.deps import QueueDep, SessionDep, SettingsDep
 from app.errors import problem, responses
 from app.routes.pages import render
 from app.schemas import JobPublic, PathId, StrictBody, job_public
 from app.security import authenticated
 from control.db import ROW_ID_MAX
 from control.hand_labels import relabel
-from control.job_kinds import HardwareSessionParams
+from control.job_kinds import HardwareSessionParams, hardware_log_name, hardware_series_name
 from control.models import EvalRun, EvalTrial, Job
 from control.vocab import OutcomeLabel
 
@@ -64,7 +64,7 @@ def session_public(job: Job, full: bool) -> HardwareSessionPublic:
     return HardwareSessionPublic(
         job=job_public(job, full),
         live=job.live if job.state == "running" else None,
-        log=f"hardware/session_{job.id:06d}.lcmlog",
+        log=hardware_log_name(job.id),
     )
 
 
@@ -90,6 +90,27 @@ def _session_job(session: SessionDep, job_id: int) -> Job:
 )
 def get_session(request: Request, job_id: PathId, session: SessionDep) -> HardwareSessionPublic:
     return session_public(_session_job(session, job_id), authenticated(request))
+
+
+@router.get(
+    "/api/hardware/sessions/{job_id}/series.json",
+    response_class=FileResponse,
+    responses=responses(404),
+)
+def session_series(job_id: PathId, session: SessionDep, settings: SettingsDep):  # noqa: ANN201
+    """The session's time series for the replay page's plots (joints, tracking, torques,
+    fingers, status ages), decoded from its LCM log by the worker when the session ends or its
+    replay opens; 404 until then."""
+    _session_job(session, job_id)
+    path = settings.data_dir / hardware_series_name(job_id)
+    if not path.is_file():
+        raise problem(
+            404,
+            f"no series written yet for hardware session {job_id} (the worker "
+            "writes it when the session ends or its replay opens)",
+            ["path", "job_id"],
+        )
+    return FileResponse(path, media_type="application/json")
 
 
 @router.post(

@@ -9,6 +9,7 @@ import time
 
 import numpy as np
 
+from control.job_kinds import hardware_log_name
 from tests.conftest import wait_until
 from tests.hardware.conftest import RT_PRIORITY
 from tests.teleop.viser_client import ViserClient
@@ -87,7 +88,7 @@ def test_teleop_job_deadman_and_cancel(queue, settings) -> None:
     assert not thread.is_alive()
     assert len(errors) == 1 and isinstance(errors[0], JobCancelled)
     # On the wire: the commands stop changing after the last hold message (the lapse).
-    log = session_log.read(settings.data_dir / session_log.log_name(job.id))
+    log = session_log.read(settings.data_dir / hardware_log_name(job.id))
     s = log.stream("IIWA_COMMAND_LEFT")
     q = np.asarray([m.joint_position for m in s.messages])
     t = np.asarray(s.t_log) * 1e-6

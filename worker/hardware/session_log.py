@@ -24,11 +24,6 @@ from worker.hardware.lcmtypes.drake import (
 )
 
 
-def log_name(job_id: int) -> str:
-    """Where a hardware session job's LCM log lives, relative to the data dir."""
-    return f"hardware/session_{job_id:06d}.lcmlog"
-
-
 @dataclass
 class Stream:
     """One channel: log timestamps (host us, when the bus heard it) and decoded messages."""
@@ -139,43 +134,73 @@ def check(
     return report
 
 
-def measured_trajectory(
+@dataclass
+class StatusGrid:
+    """A regular grid of the log's clock (host us) over the span where both arms reported valid
+    status, and each arm's valid statuses (log times, messages) to sample on it."""
+
+    utime: np.ndarray  # (T,) host us
+    arms: list[tuple[np.ndarray, list]]  # per arm: (t_log (N,), valid lcmt_iiwa_status (N))
+
+    @property
+    def t(self) -> np.ndarray:
+        """Grid times in s from the grid's start (the replay's clock)."""
+        return (self.utime - self.utime[0]) * 1e-6
+
+    def newest(self, t: np.ndarray, values: np.ndarray) -> np.ndarray:
+        """The newest of `values` (one per time in `t`) at or before each grid time."""
+        idx = np.searchsorted(t, self.utime, side="right") - 1
+        return values[np.clip(idx, 0, len(t) - 1)]
+
+
+def status_grid(
     log: SessionLog,
     suffixes: tuple[str, str] = proto.SUFFIXES,
     hz: float = 50.0,
     window_utime: tuple[int, int] | None = None,
-) -> dict[str, np.ndarray]:
-    """What the arms did, for the viewer: on a `hz` grid of the log's clock (host us, when the
-    bus heard each status) over the span where both arms reported valid status, the newest
-    measured joints of each arm ("joints" (T, 14)), each gripper's measured finger separation
-    ("separation_mm" (T, 2)) and the grid times in s from its start ("t" (T,)); `window_utime`
-    keeps only that part of the log (an episode's or a trial's)."""
-    chans = proto.channels(suffixes)
+) -> StatusGrid:
+    """The `hz` grid over both arms' valid statuses; `window_utime` keeps only that part of the
+    log (an episode's or a trial's)."""
     arms = []
-    for ch in chans:
+    for ch in proto.channels(suffixes):
         s = log.stream(ch.iiwa_status)
         valid = [i for i, m in enumerate(s.messages) if m.utime != proto.NO_TIME]
         if not valid:
             raise ValueError(f"{ch.iiwa_status}: no valid status in {log.path}")
         t = np.asarray([s.t_log[i] for i in valid], dtype=np.int64)
-        q = np.asarray([s.messages[i].joint_position_measured for i in valid], dtype=float)
-        arms.append((t, q))
+        arms.append((t, [s.messages[i] for i in valid]))
     t0 = max(t[0] for t, _ in arms)
     t1 = min(t[-1] for t, _ in arms)
     if window_utime is not None:
         t0, t1 = max(t0, int(window_utime[0])), min(t1, int(window_utime[1]))
     if t1 < t0:
         raise ValueError(f"{log.path}: the arms' valid statuses do not overlap that window")
-    grid = t0 + np.arange(0, t1 - t0 + 1, 1e6 / hz).astype(np.int64)
+    return StatusGrid(t0 + np.arange(0, t1 - t0 + 1, 1e6 / hz).astype(np.int64), arms)
 
-    def newest(t: np.ndarray, values: np.ndarray) -> np.ndarray:
-        return values[np.clip(np.searchsorted(t, grid, side="right") - 1, 0, len(t) - 1)]
 
-    joints = np.concatenate([newest(t, q) for t, q in arms], axis=1)
-    sep = np.zeros((len(grid), 2))
-    for a, ch in enumerate(chans):
+def separations_mm(log: SessionLog, grid: StatusGrid, suffixes: tuple[str, str]) -> np.ndarray:
+    """(T, 2) each gripper's newest measured finger separation on the grid (0 without status)."""
+    sep = np.zeros((len(grid.utime), 2))
+    for a, ch in enumerate(proto.channels(suffixes)):
         s = log.stream(ch.wsg_status)
         if s.messages:
             mm = np.asarray([m.actual_position_mm for m in s.messages], dtype=float)
-            sep[:, a] = newest(np.asarray(s.t_log, dtype=np.int64), mm)
-    return {"t": (grid - t0) * 1e-6, "joints": joints, "separation_mm": sep}
+            sep[:, a] = grid.newest(np.asarray(s.t_log, dtype=np.int64), mm)
+    return sep
+
+
+def measured_trajectory(
+    log: SessionLog,
+    suffixes: tuple[str, str] = proto.SUFFIXES,
+    hz: float = 50.0,
+    window_utime: tuple[int, int] | None = None,
+) -> dict[str, np.ndarray]:
+    """What the arms did, for the viewer, on `status_grid`: the newest measured joints of each
+    arm ("joints" (T, 14)), each gripper's measured finger separation ("separation_mm" (T, 2))
+    and the grid times in s from its start ("t" (T,))."""
+    grid = status_grid(log, suffixes, hz, window_utime)
+    joints = np.concatenate(
+        [grid.newest(t, np.asarray([m.joint_position_measured for m in msgs], dtype=float))
+         for t, msgs in grid.arms], axis=1,
+    )  # fmt: skip
+    return {"t": grid.t, "joints": joints, "separation_mm": separations_mm(log, grid, suffixes)}

@@ -35,7 +35,7 @@ from sqlalchemy import select
 
 from control.db import session_scope
 from control.hand_labels import relabel
-from control.job_kinds import HardwareSessionParams
+from control.job_kinds import HardwareSessionParams, hardware_log_name
 from control.models import EvalRun, EvalTrial
 from control.vocab import OBS_BOX_POSE, OBS_JOINTS, OBS_PREV_GRIP
 from control.world import WORLDS
@@ -44,6 +44,7 @@ from worker.hardware.fake_driver import FakeDriverConfig
 from worker.hardware.isolated import IsolatedLcmRobot
 from worker.hardware.lcm_robot import LcmRobotConfig, hand_labelled_verdict
 from worker.hardware.safety import EStopped, TargetJumpError
+from worker.hardware.session_series import write_series
 from worker.jobs.context import JobCancelled, JobContext, JobInterrupted
 from worker.jobs.teleop import PAGE_GONE, PageWatch
 from worker.sim.scene import Q_HOME
@@ -130,7 +131,7 @@ def _hold_and_report(
 
 
 def run_hardware_session(ctx: JobContext, params: HardwareSessionParams) -> dict[str, Any]:
-    rel = session_log.log_name(ctx.job_id)
+    rel = hardware_log_name(ctx.job_id)
     config = _config(params)
     simulate = None
     if params.simulated:
@@ -140,18 +141,22 @@ def run_hardware_session(ctx: JobContext, params: HardwareSessionParams) -> dict
     ctx.set_live({"status": "connecting", "log": rel, "simulated": params.simulated,
                   "mode": params.mode})  # fmt: skip
     ctx.progress(0.0, "connecting", force=True)
-    with robot:
-        guard = PageGuard(PageWatch(ctx, params.heartbeat_timeout_s), robot)
-        if params.mode == "teleop":
-            result = _teleop(ctx, robot, params, rel, guard)
-        elif params.mode == "rollout":
-            result = _rollout(ctx, robot, params, rel, guard)
-        else:
-            result = {"stopped": _hold_and_report(ctx, robot, params, rel, guard)}
-        estop = robot.state()["estop"]
+    try:
+        with robot:
+            guard = PageGuard(PageWatch(ctx, params.heartbeat_timeout_s), robot)
+            if params.mode == "teleop":
+                result = _teleop(ctx, robot, params, rel, guard)
+            elif params.mode == "rollout":
+                result = _rollout(ctx, robot, params, rel, guard)
+            else:
+                result = {"stopped": _hold_and_report(ctx, robot, params, rel, guard)}
+            estop = robot.state()["estop"]
+    finally:  # also after a cancel (the dashboard's e-stop) or a failure: the log is complete
+        series = write_series(ctx.data_dir, ctx.job_id, config.suffixes, params.status_timeout_ms)
     report = session_log.check(session_log.read(ctx.data_dir / rel, config.suffixes),
                                config.suffixes)  # fmt: skip
-    return {**result, "mode": params.mode, "log": rel, "estop": estop, "log_check": report}
+    return {**result, "mode": params.mode, "log": rel, "estop": estop, "log_check": report,
+            "series": series}  # fmt: skip
 
 
 def _hardware_marks(ctx: JobContext, params: HardwareSessionParams, rel: str) -> dict[str, Any]:

@@ -291,19 +291,23 @@ def load_trial(ctx: JobContext, trial_id: int) -> tuple[dict, dict, str]:
 def load_session_log(ctx: JobContext, job_id: int, hz: float = 50.0) -> tuple[dict, dict, str]:
     """(replay data, attrs, title) of a hardware session's LCM log: the measured joints and
     finger separations, decoded with the generated Drake types, at `hz`."""
+    from control.job_kinds import HardwareSessionParams, hardware_log_name, hardware_series_name
     from control.models import Job
     from worker.hardware import session_log
+    from worker.hardware.session_series import write_series
     from worker.teleop.replay import session_replay_data
 
     with session_scope(ctx.sessions) as s:
         job = s.get(Job, job_id)
-        if job is None or job.kind != "hardware_session":
+        if job is None or job.kind != HardwareSessionParams.kind:
             raise LookupError(f"job {job_id} is not a hardware session")
-        suffixes = (job.params.get("suffix_left", "_LEFT"), job.params.get("suffix_right",
-                                                                            "_RIGHT"))  # fmt: skip
-    path = ctx.data_dir / session_log.log_name(job_id)
+        params = HardwareSessionParams.model_validate(job.params)
+    suffixes = (params.suffix_left, params.suffix_right)
+    path = ctx.data_dir / hardware_log_name(job_id)
     if not path.exists():
         raise LookupError(f"hardware session {job_id} has no LCM log ({path.name})")
+    if not (ctx.data_dir / hardware_series_name(job_id)).exists():  # a session that never ended
+        write_series(ctx.data_dir, job_id, suffixes, params.status_timeout_ms)
     traj = session_log.measured_trajectory(session_log.read(path, suffixes), suffixes, hz)
     title = f"hardware session #{job_id} · LCM log, measured joints"
     return session_replay_data(traj), {"policy_hz": hz}, title

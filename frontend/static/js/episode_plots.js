@@ -157,9 +157,10 @@ function drawEpisodePlots(s, err, index) {
 // Zooming one plot's time axis zooms all of them; with `onSeek`, clicking a plot calls it with
 // the sample index under the pointer. `times()` is the shown episode's t (read at event time:
 // a plot keeps its handlers across episodes). The sync flag lives on the container element.
-function syncEpisodePlots(times, onSeek = null) {
-  const box = document.getElementById("episode-plot");
-  for (const id of PANELS) {
+// `panels` and `boxId`: another set of multiples on the same time axis (session_plots.js).
+function syncEpisodePlots(times, onSeek = null, panels = PANELS, boxId = "episode-plot") {
+  const box = document.getElementById(boxId);
+  for (const id of panels) {
     const div = document.getElementById(id);
     if (div.hidden || div.dataset.synced || !div.data) continue;  // not plotted: nothing to bind
     div.dataset.synced = "1";
@@ -172,15 +173,15 @@ function syncEpisodePlots(times, onSeek = null) {
         : ev["xaxis.autorange"] ? [t[0], t[t.length - 1]] : null;
       if (!range) return;
       box.dataset.syncing = "1";
-      Promise.all(PANELS.filter((o) => o !== id && !document.getElementById(o).hidden)
+      Promise.all(panels.filter((o) => o !== id && !document.getElementById(o).hidden)
         .map((o) => Plotly.relayout(o, { "xaxis.range": range }))).finally(() => { delete box.dataset.syncing; });
     });
   }
 }
 
 // Every shown panel's time cursor to time t (s).
-function moveEpisodeCursors(t) {
-  for (const id of PANELS) {
+function moveEpisodeCursors(t, panels = PANELS) {
+  for (const id of panels) {
     const div = document.getElementById(id);
     if (div.hidden || !div.layout || !div.layout.shapes) continue;
     const i = div.layout.shapes.length - 1;

@@ -1,8 +1,9 @@
 // Replay page: open (or reuse) the worker's replay job of this episode, trial or hardware
 // session log, follow it, embed its viser view, close it (the job also ends once this page is
 // gone: heartbeats while open, a beacon on pagehide). On a hardware trial: the hand label form
-// (POST /api/evals/{run}/trials/{i}/label). On an episode: its recorded series under the view,
-// the time cursor following the replay's current time.
+// (POST /api/evals/{run}/trials/{i}/label). On an episode or a hardware session: its recorded
+// series under the view (session_plots.js for a session), the time cursor following the
+// replay's current time.
 "use strict";
 
 // The episode's summary plotted as the dataset page plots it (episode_plots.js); returns
@@ -30,8 +31,11 @@ document.addEventListener("DOMContentLoaded", async () => {
   const frame = document.getElementById("replay-frame");
   const stopBtn = document.getElementById("replay-stop");
   const { episodeId, episodeIndex, trialId, sessionJobId, runId, trialIndex } = pageData();
-  const plotted = episodeId && document.getElementById("episode-plot");
-  const moveCursor = plotted ? episodeSeries(episodeId, episodeIndex) : () => {};
+  const plotted = (episodeId && document.getElementById("episode-plot"))
+    || (sessionJobId && document.getElementById("session-plot"));
+  const series = !plotted ? null
+    : episodeId ? { moveTo: episodeSeries(episodeId, episodeIndex), retry: () => {} }
+    : sessionSeries(sessionJobId);
   const target = episodeId ? { episode_id: Number(episodeId) }
     : trialId ? { trial_id: Number(trialId) } : { session_job_id: Number(sessionJobId) };
 
@@ -58,7 +62,10 @@ document.addEventListener("DOMContentLoaded", async () => {
     stopBtn.disabled = jobFinished(s.job);
     if (s.url) embedViser(frame, s.url);
     else if (s.job.state !== "queued") unembedViser(frame);
-    moveCursor(s.t);
+    if (series) {
+      if (s.url) series.retry();  // a session's series exists once its replay has opened
+      series.moveTo(s.t);
+    }
   }
 
   let opened;
