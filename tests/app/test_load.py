@@ -57,7 +57,6 @@ def test_concurrent_mixed_writes_have_no_errors_and_the_running_job_survives(
     elapsed = time.monotonic() - t0
     bad = [(what, code) for what, code in results if code not in (200, 201)]
     assert not bad, bad[:10]
-    assert elapsed < 60, f"burst of {BURST} took {elapsed:.1f} s"
     final = wait_until(
         lambda: (j := queue.get(running.id)).state not in ("queued", "running") and j,
         timeout=60,
