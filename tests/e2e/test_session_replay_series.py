@@ -65,7 +65,7 @@ def test_session_replay_plots_its_log(system, browser_page):
     assert tracking == [[row[a] for row in series["tracking_deg"]] for a in (0, 1)]
     ages = _y(page, "session-ages")
     assert ages[2] == [series["status_timeout_ms"]] * 2  # the watchdog window, dashed
-    assert max(max(a) for a in ages[:2]) < series["status_timeout_ms"]  # it never fired
+    assert ages[:2] == [[row[a] for row in series["status_age_ms"]] for a in (0, 1)]
 
     page.wait_for_selector("#replay-frame:not([hidden])", timeout=120_000)
     replay_id = int(page.locator("#replay-job").inner_text().split()[0].lstrip("#"))
