@@ -14,6 +14,7 @@ accounting and the GUI's status.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -31,6 +32,7 @@ ARMS = (LEFT, RIGHT)
 ARM_SLICE = (slice(0, 7), slice(7, 14))
 ENGAGED, RELEASED, REFUSED = "engaged", "released", "refused"
 _FREE_OK = (IKStatus.OK, IKStatus.OK)
+ELBOW_ARC_STEP = math.radians(2.0)  # sampling of an elbow walk's arc for the band check
 
 
 @dataclass(frozen=True)
@@ -98,6 +100,28 @@ class Commander:
             T_BG, float(psi), tuple(q_ref.tolist()), self.max_step
         )
         return st, q
+
+    def elbow_direction(self, arm: int, X_WG: Target, psi_from: float, psi_to: float) -> float:
+        """Which way round (+1 or -1) `arm`'s elbow should walk from psi_from to psi_to with the
+        gripper at X_WG: the short way, unless some elbow angle on it has no IK solution within
+        the joint limits (the band the arm cannot reach at this pose) while every one on the
+        long way has. A target inside the band, or a band on both ways, keeps the short way
+        (the arm then holds at the band's edge, as before)."""
+        d = math.remainder(psi_to - psi_from, 2.0 * math.pi)
+        short = 1.0 if d >= 0.0 else -1.0
+        if not (math.isfinite(psi_from) and math.isfinite(psi_to)) or d == 0.0:
+            return short
+        X_BT = fastse3.to_matrix(self.base_target(arm, X_WG))
+
+        def reachable(length: float, sign: float) -> bool:
+            n = max(2, math.ceil(abs(length) / ELBOW_ARC_STEP) + 1)
+            psi = psi_from + sign * np.linspace(0.0, abs(length), n)
+            res = self.ik[arm].ik_batch(np.broadcast_to(X_BT, (n, 4, 4)), psi, validate=False)
+            return bool(np.all(res.status == IKStatus.OK))
+
+        if reachable(d, short):
+            return short
+        return -short if reachable(2.0 * math.pi - abs(d), -short) else short
 
     def dry_run(self, stream: TeleopStream) -> int:
         """Failed unlocked solves if `stream` were commanded from now (planning check: no

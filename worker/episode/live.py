@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 import threading
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -50,17 +51,35 @@ class OperatorIntent:
                               self.control_arm)  # fmt: skip
 
 
-def _step_angle(a: float, b: float, max_d: float) -> float:
+ElbowDirection = Callable[[int, T12, float, float], float]
+"""(arm, X_WG, psi_from, psi_to) -> +1 or -1: the way round an elbow walk goes
+(`Commander.elbow_direction`)."""
+
+
+def _step_angle(a: float, b: float, max_d: float, direction: float = 0.0) -> float:
+    """Move a toward b by at most max_d: the short way, or the way `direction` (+1 / -1) says."""
     d = math.remainder(b - a, 2 * math.pi)
+    if direction * d < 0.0:
+        d += math.copysign(2 * math.pi, direction)
     return b if abs(d) <= max_d else a + math.copysign(max_d, d)
 
 
 class LiveSource(IntentSource):
     """The setters are thread-safe; `next` / `applied` run on the loop's thread."""
 
-    def __init__(self, q14: np.ndarray, tick_s: float, limits: RateLimits | None = None) -> None:
+    def __init__(
+        self,
+        q14: np.ndarray,
+        tick_s: float,
+        limits: RateLimits | None = None,
+        elbow_direction: ElbowDirection | None = None,
+    ) -> None:
+        """`elbow_direction` picks the way round for each new elbow request (the long way when
+        the short one crosses the arm's unreachable band); None: always the short way."""
         self.tick_s = tick_s
         self.limits = limits or RateLimits()
+        self._elbow_direction = elbow_direction
+        self._psi_dir = [0.0, 0.0]  # per arm: the way round to the current elbow request
         self._mutex = threading.Lock()
         Xl, Xr = fk_world(q14)
         self._ref = [fastse3.from_matrix(Xl), fastse3.from_matrix(Xr)]
@@ -80,8 +99,12 @@ class LiveSource(IntentSource):
         return True
 
     def set_psi(self, arm: int, psi: float) -> None:
+        way = 0.0
+        if self._elbow_direction is not None:  # from the references the loop last set
+            way = self._elbow_direction(arm, self._ref[arm], self._psi_ref[arm], psi)
         with self._mutex:
             self._intent.psi[arm] = psi
+            self._psi_dir[arm] = way
 
     def set_grip(self, arm: int, value: float) -> None:
         with self._mutex:
@@ -112,13 +135,15 @@ class LiveSource(IntentSource):
     def next(self, ctx: TickContext) -> Intent:
         with self._mutex:
             it = self._intent.copy()
+            ways = list(self._psi_dir)
         if not it.lock and ctx.locked:  # the lock releases this tick: the subordinate stays put
             self._follow_command(1 - ctx.control_arm, ctx.q)
         lim, dt = self.limits, self.tick_s
         for a in ARMS:
             self._ref[a], _ = fastse3.rate_limit(self._ref[a], it.T_WG[a], lim.v_max * dt,
                                                  lim.w_max * dt)  # fmt: skip
-            self._psi_ref[a] = _step_angle(self._psi_ref[a], it.psi[a], lim.psi_rate * dt)
+            self._psi_ref[a] = _step_angle(self._psi_ref[a], it.psi[a], lim.psi_rate * dt,
+                                           ways[a])  # fmt: skip
         return Intent((self._ref[LEFT], self._ref[RIGHT]), tuple(self._psi_ref), tuple(it.grip),
                       it.lock, it.control_arm)  # fmt: skip
 

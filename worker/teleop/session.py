@@ -146,7 +146,8 @@ class TeleopSession:
         # moves the slider back to the held elbow when this changes)
         self.commander = Commander(robot.command[:14], self.dt)
         self.source = LiveSource(self.commander.q, self.dt,
-                                 RateLimits(cfg.v_max, cfg.w_max, cfg.psi_rate))  # fmt: skip
+                                 RateLimits(cfg.v_max, cfg.w_max, cfg.psi_rate),
+                                 self.commander.elbow_direction)  # fmt: skip
         self.loop = EpisodeLoop(self.robot, self.commander, self.dt)
         self._pending: deque[tuple[Callable[[], Any], Future]] = deque()
         self._loop_thread: threading.Thread | None = None
