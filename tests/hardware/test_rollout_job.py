@@ -5,6 +5,7 @@ job's child process (memq://, no network)."""
 
 from __future__ import annotations
 
+import json
 import threading
 
 import numpy as np
@@ -68,8 +69,15 @@ def test_rollout_records_an_unlabelled_hardware_run(queue, settings) -> None:
     assert on_wire[-1]
     assert result["log_check"]["arms"]["_LEFT"]["max_step_ratio"] <= 1.0 + 1e-9
     # The session's log replays in the viewer: measured joints at 50 Hz over the session.
+    from control.job_kinds import hardware_series_name
     from worker.jobs.teleop import load_session_log
 
+    series = ctx.data_dir / result["series"]
+    assert result["series"] == hardware_series_name(job.id) and series.is_file()
+    series.unlink()  # as for a session that never ended: opening its replay writes it
     data, attrs, _ = load_session_log(ctx, job.id)
     assert attrs["policy_hz"] == 50.0 and data["joints"].shape[1] == 14
     assert len(data["joints"]) >= 50 * 4  # the move to the start, the settle and the trial
+    plots = json.loads(series.read_text())
+    np.testing.assert_allclose(plots["joints"], data["joints"], atol=1e-5)  # the same grid
+    assert plots["status_timeout_ms"] == 100.0  # the session's own watchdog window

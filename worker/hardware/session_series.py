@@ -111,6 +111,7 @@ def write_series(
     try:
         write_session_series(data_dir / hardware_log_name(job_id), data_dir / rel, suffixes,
                              status_timeout_ms)  # fmt: skip
-    except (ValueError, OSError) as err:  # a log without both arms' status, or unreadable
+    except Exception as err:  # noqa: BLE001 - a plot artifact never fails the session it plots
+        # typically a log without both arms' valid status, or one cut short
         return f"no series: {err}"
     return rel

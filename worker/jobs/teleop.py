@@ -301,13 +301,16 @@ def load_session_log(ctx: JobContext, job_id: int, hz: float = 50.0) -> tuple[di
         job = s.get(Job, job_id)
         if job is None or job.kind != HardwareSessionParams.kind:
             raise LookupError(f"job {job_id} is not a hardware session")
-        params = HardwareSessionParams.model_validate(job.params)
-    suffixes = (params.suffix_left, params.suffix_right)
+        fields = HardwareSessionParams.model_fields
+        defaults = {k: fields[k].default for k in ("suffix_left", "suffix_right",
+                                                    "status_timeout_ms")}  # fmt: skip
+        given = {**defaults, **(job.params or {})}  # as stored, however old
+    suffixes = (given["suffix_left"], given["suffix_right"])
     path = ctx.data_dir / hardware_log_name(job_id)
     if not path.exists():
         raise LookupError(f"hardware session {job_id} has no LCM log ({path.name})")
     if not (ctx.data_dir / hardware_series_name(job_id)).exists():  # a session that never ended
-        write_series(ctx.data_dir, job_id, suffixes, params.status_timeout_ms)
+        write_series(ctx.data_dir, job_id, suffixes, float(given["status_timeout_ms"]))
     traj = session_log.measured_trajectory(session_log.read(path, suffixes), suffixes, hz)
     title = f"hardware session #{job_id} · LCM log, measured joints"
     return session_replay_data(traj), {"policy_hz": hz}, title
